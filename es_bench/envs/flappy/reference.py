@@ -1,0 +1,1 @@
+"""Reference scores of FlappyBird-v0 (filled in by the engine module)."""
