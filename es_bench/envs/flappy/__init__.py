@@ -1,0 +1,1 @@
+"""Flappy Bird: PLE physics in NumPy (batched) and pure Python (one bird)."""

@@ -1,0 +1,80 @@
+"""Pygame rendering of one bird of a :class:`~es_bench.envs.flappy.engine.FlappyEngine`.
+
+Shapes only (sky, pipes, ground, bird): no copyrighted sprites.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from es_bench.envs.flappy import constants as C
+
+SKY = (78, 192, 202)
+PIPE = (84, 168, 56)
+PIPE_EDGE = (40, 96, 24)
+GROUND = (222, 216, 148)
+BIRD = (240, 200, 40)
+TEXT = (255, 255, 255)
+
+
+class FlappyRenderer:
+    """Draws frames with pygame, to an array (``rgb_array``) or a window (``human``)."""
+
+    def __init__(self, render_mode: str, fps: int):
+        """Create the renderer; pygame is imported here so headless use needs no display."""
+        import pygame
+
+        self._pg = pygame
+        self.render_mode = render_mode
+        self.fps = fps
+        pygame.init()
+        size = (C.SCREEN_WIDTH, C.SCREEN_HEIGHT)
+        if render_mode == "human":
+            pygame.display.init()
+            self.window = pygame.display.set_mode(size)
+            pygame.display.set_caption("es_bench FlappyBird-v0")
+            self.clock = pygame.time.Clock()
+        else:
+            self.window = None
+            self.clock = None
+        self.canvas = pygame.Surface(size)
+        self.font = pygame.font.Font(None, 36)
+
+    def draw(
+        self, y: float, pipe_x: Sequence[float], pipe_gap_top: Sequence[int], score: int
+    ) -> np.ndarray | None:
+        """Draw one game state; return an HxWx3 uint8 array in ``rgb_array`` mode."""
+        pg = self._pg
+        canvas = self.canvas
+        canvas.fill(SKY)
+        for x, gap_top in zip(pipe_x, pipe_gap_top, strict=True):
+            left = int(x - C.PIPE_WIDTH / 2)
+            bottom_top = int(gap_top + C.PIPE_GAP)
+            for rect in ((left, 0, C.PIPE_WIDTH, int(gap_top)),
+                         (left, bottom_top, C.PIPE_WIDTH, int(C.GROUND_Y) - bottom_top)):
+                pg.draw.rect(canvas, PIPE, rect)
+                pg.draw.rect(canvas, PIPE_EDGE, rect, width=2)
+        pg.draw.rect(canvas, GROUND, (0, int(C.GROUND_Y), C.SCREEN_WIDTH,
+                                      C.SCREEN_HEIGHT - int(C.GROUND_Y)))
+        bird = pg.Rect(0, 0, C.BIRD_WIDTH, C.BIRD_HEIGHT)
+        bird.center = (int(C.BIRD_X), int(y))
+        pg.draw.ellipse(canvas, BIRD, bird)
+        pg.draw.circle(canvas, (0, 0, 0), (bird.centerx + 8, bird.centery - 4), 3)
+        label = self.font.render(str(int(score)), True, TEXT)
+        canvas.blit(label, (C.SCREEN_WIDTH // 2 - label.get_width() // 2, 30))
+        if self.render_mode == "human":
+            assert self.window is not None and self.clock is not None
+            self.window.blit(canvas, (0, 0))
+            pg.event.pump()
+            pg.display.flip()
+            self.clock.tick(self.fps)
+            return None
+        return np.transpose(pg.surfarray.array3d(canvas), (1, 0, 2)).copy()
+
+    def close(self) -> None:
+        """Close the window (human mode)."""
+        if self.window is not None:
+            self._pg.display.quit()
+            self.window = None

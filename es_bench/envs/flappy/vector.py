@@ -1,0 +1,168 @@
+"""The native vector ``FlappyBird-v0``: all birds advance in one batched NumPy call.
+
+Created by ``gym.make_vec("FlappyBird-v0", num_envs=N)`` through the registered
+``vector_entry_point``, on :class:`~es_bench.envs.flappy.engine.FlappyEngine`. Sub-env ``i``
+reset with seed ``s`` plays exactly the game the scalar env plays after ``reset(seed=s)``
+(tests/envs/test_flappy_vector.py compares them step by step).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from es_bench.envs.flappy import constants as C
+from es_bench.envs.flappy.engine import FlappyEngine, feature_bounds, normalize_features
+from es_bench.envs.flappy.options import check_max_episode_steps, check_options
+from es_bench.errors import bad_value
+
+
+class FlappyBirdVectorEnv(VectorEnv):
+    """``num_envs`` Flappy Bird games stepped together (see ``FlappyBirdEnv`` for the task).
+
+    Autoreset follows Gymnasium 1.x: ``NEXT_STEP`` (default) returns the terminal observation
+    on the step an episode ends and resets that sub-env on the next ``step`` (reward 0, both
+    flags False); ``SAME_STEP`` resets at once and puts the terminal observation in
+    ``info["final_obs"]`` (and ``info["final_info"]``); ``DISABLED`` never resets on its own
+    (use ``reset(options={"reset_mask": mask})``). Truncation after ``max_episode_steps`` agent
+    steps is done here (a vector env gets no ``TimeLimit`` wrapper).
+
+    ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i``; ``reset(seed=[s0, s1, ...])`` seeds
+    each sub-env explicitly, as Gymnasium's ``SyncVectorEnv`` does.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        frame_skip: int = C.FRAME_SKIP,
+        reward_scheme: str = "paper",
+        normalize_obs: bool = True,
+        max_episode_steps: int | None = C.MAX_EPISODE_STEPS,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+    ):
+        """Create the vector env; arguments as ``FlappyBirdEnv`` plus the vector ones above."""
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise bad_value("num_envs", num_envs, "use an integer >= 1")
+        if render_mode is not None:
+            raise bad_value("render_mode", render_mode,
+                            "the vector env does not render; render a scalar gym.make('FlappyBird-v0')")
+        check_options(frame_skip, reward_scheme, None)
+        check_max_episode_steps(max_episode_steps)
+        try:
+            autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise bad_value("autoreset_mode", autoreset_mode,
+                            f"use one of {[m.value for m in AutoresetMode]}") from None
+        self.num_envs = num_envs
+        self.frame_skip = frame_skip
+        self.reward_scheme = reward_scheme
+        self.normalize_obs = bool(normalize_obs)
+        self.max_episode_steps = max_episode_steps
+        self.autoreset_mode = autoreset_mode
+        self.render_mode = None
+        self.metadata = {**self.metadata, "autoreset_mode": autoreset_mode}
+        low, high = feature_bounds(self.normalize_obs)
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.single_action_space = spaces.Discrete(2)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.engine = FlappyEngine(num_envs, frame_skip=frame_skip, reward_scheme=reward_scheme)
+        self._rngs: list[np.random.Generator | None] = [None] * num_envs
+        self._steps = np.zeros(num_envs, dtype=np.int64)
+        self._needs_reset = np.zeros(num_envs, dtype=bool)
+        self._all = np.arange(num_envs)
+
+    # ---------------------------------------------------------------- helpers
+    def _obs(self) -> np.ndarray:
+        raw = self.engine.game_state()
+        obs = normalize_features(raw) if self.normalize_obs else raw
+        return obs.astype(np.float32)
+
+    def _info(self) -> dict[str, Any]:
+        mask = np.ones(self.num_envs, dtype=bool)
+        return {"score": self.engine.score.copy(), "_score": mask,
+                "frames": self.engine.frames.copy(), "_frames": mask.copy()}
+
+    def _seeds(self, seed: int | list[int | None] | None) -> list[int | None]:
+        if seed is None:
+            return [None] * self.num_envs
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(self.num_envs)]
+        seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise bad_value("seed", seed, f"give an int or a list of {self.num_envs} seeds")
+        return seeds
+
+    def _reset_envs(self, indices: np.ndarray, seeds: list[int | None]) -> None:
+        rngs = []
+        for i in indices:
+            s = seeds[i]
+            if s is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(s)
+            rngs.append(self._rngs[i])
+        self.engine.reset(indices, rngs)
+        self._steps[indices] = 0
+        self._needs_reset[indices] = False
+
+    # -------------------------------------------------------------------- API
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all sub-envs, or those in ``options["reset_mask"]``."""
+        seeds = self._seeds(seed)
+        if options is not None and "reset_mask" in options:
+            mask = np.asarray(options["reset_mask"], dtype=bool)
+            if mask.shape != (self.num_envs,):
+                raise bad_value("options['reset_mask']", options["reset_mask"],
+                                f"give a boolean array of shape ({self.num_envs},)")
+            indices = np.flatnonzero(mask)
+        else:
+            indices = self._all
+        self._reset_envs(indices, seeds)
+        return self._obs(), self._info()
+
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every sub-env with ``actions`` (shape ``(num_envs,)``, values 0 or 1)."""
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,):
+            raise ValueError(f"actions must have shape ({self.num_envs},), got {actions.shape}")
+        restarting = self._needs_reset.copy()
+        if restarting.any():
+            self._reset_envs(np.flatnonzero(restarting), [None] * self.num_envs)
+        flap = (actions == 1) & ~restarting
+        reward, terminated, _ = self.engine.step(flap, None if not restarting.any() else ~restarting)
+        self._steps += ~restarting
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        if self.max_episode_steps is not None:
+            truncated = (self._steps >= self.max_episode_steps) & ~terminated & ~restarting
+        reward = np.where(restarting, 0.0, reward)
+        terminated = terminated & ~restarting
+        done = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            self._needs_reset = done
+            return self._obs(), reward, terminated, truncated, self._info()
+        if self.autoreset_mode == AutoresetMode.DISABLED:
+            # the episode is over; stepping it again is the caller's error, but keep it inert
+            self.engine.alive &= ~done
+            return self._obs(), reward, terminated, truncated, self._info()
+        # SAME_STEP
+        obs, info = self._obs(), self._info()
+        if done.any():
+            info["final_obs"] = np.where(done[:, None], obs, 0.0).astype(np.float32)
+            info["_final_obs"] = done.copy()
+            info["final_info"] = {k: v.copy() for k, v in info.items() if not k.startswith("final")}
+            info["_final_info"] = done.copy()
+            self._reset_envs(np.flatnonzero(done), [None] * self.num_envs)
+            obs, fresh = self._obs(), self._info()
+            info.update({k: fresh[k] for k in ("score", "frames")})
+        return obs, reward, terminated, truncated, info

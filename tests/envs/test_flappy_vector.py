@@ -1,0 +1,100 @@
+"""The native vector FlappyBird-v0: agreement with the scalar env, autoreset, seeding."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import es_bench  # noqa: F401
+from es_bench.envs.flappy.vector import FlappyBirdVectorEnv
+from es_bench.errors import ConfigError
+
+
+def test_make_vec_uses_native_vector_env():
+    venv = gym.make_vec("FlappyBird-v0", num_envs=4)
+    assert isinstance(venv, FlappyBirdVectorEnv)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    obs, _info = venv.reset(seed=0)
+    assert obs.shape == (4, 8) and obs.dtype == np.float32
+    assert venv.observation_space.contains(obs)
+    assert venv.max_episode_steps == 1000
+
+
+@pytest.mark.parametrize("normalize_obs", [True, False])
+@pytest.mark.parametrize("reward_scheme", ["paper", "original"])
+def test_scalar_and_vector_agree_for_thousands_of_steps(normalize_obs, reward_scheme):
+    n, steps = 4, 3000
+    kwargs = {"normalize_obs": normalize_obs, "reward_scheme": reward_scheme}
+    venv = gym.make_vec("FlappyBird-v0", num_envs=n, autoreset_mode="SameStep",
+                        max_episode_steps=200, **kwargs)
+    envs = [gym.make("FlappyBird-v0", max_episode_steps=200, **kwargs) for _ in range(n)]
+    vobs, _ = venv.reset(seed=100)
+    sobs = np.stack([e.reset(seed=100 + i)[0] for i, e in enumerate(envs)])
+    assert np.array_equal(vobs, sobs)
+    rng = np.random.default_rng(0)
+    episodes = 0
+    for t in range(steps):
+        # a flap-heavy policy that passes pipes now and then
+        actions = (rng.random(n) < 0.3).astype(np.int64) if t % 3 else np.zeros(n, np.int64)
+        vobs, vrew, vterm, vtrunc, info = venv.step(actions)
+        for i, env in enumerate(envs):
+            obs, rew, term, trunc, _ = env.step(int(actions[i]))
+            assert (vrew[i], vterm[i], vtrunc[i]) == (rew, term, trunc), (t, i)
+            if term or trunc:
+                episodes += 1
+                assert np.array_equal(info["final_obs"][i], obs), (t, i)
+                obs, _ = env.reset()
+            assert np.array_equal(vobs[i], obs), (t, i)
+    assert episodes > 30
+
+
+def test_next_step_autoreset_semantics():
+    venv = gym.make_vec("FlappyBird-v0", num_envs=2)
+    venv.reset(seed=0)
+    done_at = None
+    for t in range(200):
+        _, _, term, _, _ = venv.step(np.array([0, 1]))
+        if term[0]:
+            done_at = t
+            break
+    assert done_at is not None
+    _, rew, term, trunc, info = venv.step(np.array([0, 0]))
+    assert rew[0] == 0.0 and not term[0] and not trunc[0]
+    assert info["frames"][0] == 0  # freshly reset
+
+
+def test_disabled_autoreset_with_reset_mask():
+    venv = gym.make_vec("FlappyBird-v0", num_envs=3, autoreset_mode=AutoresetMode.DISABLED)
+    obs0, _ = venv.reset(seed=[5, 6, 7])
+    for _ in range(5):
+        venv.step(np.zeros(3, np.int64))
+    obs, _ = venv.reset(seed=[5, None, None], options={"reset_mask": np.array([True, False, False])})
+    assert np.array_equal(obs[0], obs0[0]) and not np.array_equal(obs[1], obs0[1])
+
+
+def test_seed_int_means_seed_plus_index():
+    a, _ = gym.make_vec("FlappyBird-v0", num_envs=3).reset(seed=10)
+    b, _ = gym.make_vec("FlappyBird-v0", num_envs=3).reset(seed=[10, 11, 12])
+    c = np.stack([gym.make("FlappyBird-v0").reset(seed=10 + i)[0] for i in range(3)])
+    assert np.array_equal(a, b) and np.array_equal(a, c)
+
+
+def test_truncation_in_vector_env():
+    venv = gym.make_vec("FlappyBird-v0", num_envs=2, max_episode_steps=3)
+    venv.reset(seed=0)
+    for _ in range(2):
+        _, _, term, trunc, _ = venv.step(np.zeros(2, np.int64))
+        assert not trunc.any()
+    _, _, term, trunc, _ = venv.step(np.zeros(2, np.int64))
+    assert trunc.all() and not term.any()
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"num_envs": 0}, "invalid num_envs: got 0"),
+    ({"num_envs": 2, "frame_skip": 0}, "invalid frame_skip: got 0"),
+    ({"num_envs": 2, "autoreset_mode": "Sometimes"}, "invalid autoreset_mode: got 'Sometimes'"),
+    ({"num_envs": 2, "max_episode_steps": -1}, "invalid max_episode_steps: got -1"),
+])
+def test_bad_vector_kwargs(kwargs, message):
+    with pytest.raises(ConfigError, match=message):
+        FlappyBirdVectorEnv(**kwargs)
