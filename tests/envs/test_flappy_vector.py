@@ -23,7 +23,7 @@ def test_make_vec_uses_native_vector_env():
 @pytest.mark.parametrize("normalize_obs", [True, False])
 @pytest.mark.parametrize("reward_scheme", ["paper", "original"])
 def test_scalar_and_vector_agree_for_thousands_of_steps(normalize_obs, reward_scheme):
-    n, steps = 4, 3000
+    n, steps = 8, 3000
     kwargs = {"normalize_obs": normalize_obs, "reward_scheme": reward_scheme}
     venv = gym.make_vec("FlappyBird-v0", num_envs=n, autoreset_mode="SameStep",
                         max_episode_steps=200, **kwargs)
@@ -98,3 +98,9 @@ def test_truncation_in_vector_env():
 def test_bad_vector_kwargs(kwargs, message):
     with pytest.raises(ConfigError, match=message):
         FlappyBirdVectorEnv(**kwargs)
+
+
+def test_step_before_reset_is_an_error():
+    venv = gym.make_vec("FlappyBird-v0", num_envs=2)
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step(np.zeros(2, np.int64))

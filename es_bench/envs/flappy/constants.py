@@ -46,4 +46,4 @@ SCORE_MAX_X = SCORE_MIN_X + PIPE_SPEED  # 87 (exclusive)
 
 FRAME_SKIP = 4
 MAX_EPISODE_STEPS = 1000  # agent steps (4000 frames at frame_skip=4), registered on the id
-GAP_BUFFER = 64  # gaps are drawn from each sub-env's generator in blocks of this size
+GAP_BUFFER = 256  # gaps are drawn from each sub-env's generator in blocks of this size

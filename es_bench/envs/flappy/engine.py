@@ -5,7 +5,7 @@ of them in one call, frame by frame, with PLE's FlappyBird rules (see
 :mod:`es_bench.envs.flappy.constants`). The scalar env is this engine with ``num_envs=1``, so the
 scalar and vector envs cannot drift apart.
 
-Per PLE frame, in PLE's order:
+Per PLE frame, in PLE's order (the bird's motion itself is :func:`es_bench.envs.flappy.physics.bird_frame`):
 
 1. a flap (if the action is 1 and ``y > -48``) sets ``vel = 0`` and arms the thrust;
 2. collisions are checked on the positions of the previous frame: a pipe with
@@ -33,6 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from es_bench.envs.flappy import constants as C
+from es_bench.envs.flappy.physics import case_index, step_table
 
 REWARD_SCHEMES = ("paper", "original")
 N_FEATURES = 8
@@ -90,19 +91,32 @@ class FlappyEngine:
         self._gap_next = np.zeros(n, dtype=np.int64)
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._rows = np.arange(n)
+        self._rows3 = self._rows * C.N_PIPES
+        self._next_pipe = np.zeros(n, dtype=np.intp)  # index of the next pipe (cyclic order)
+        self._table = step_table(self.frame_skip)
+        self._frame_index = np.arange(self.frame_skip)[None, :]
+        self._frame_offsets = C.PIPE_SPEED * self._frame_index
 
     # ------------------------------------------------------------------ reset
-    def reset(self, indices: Sequence[int] | np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
+    def reset(
+        self, indices: Sequence[int] | np.ndarray, rngs: Sequence[np.random.Generator] | None = None
+    ) -> None:
         """Start new episodes in the given sub-envs.
+
+        A sub-env given a new generator (a new seed) starts a fresh gap sequence from it; one
+        given the generator it already had carries on with its gap sequence, so an autoreset
+        costs no random draw until the current block of gaps is used up.
 
         Args:
             indices: Sub-env indices to reset.
             rngs: One generator per index; the sub-env keeps drawing its gaps from it.
+                ``None`` keeps each sub-env's current generator (an autoreset).
         """
-        for i, rng in zip(indices, rngs, strict=True):
-            self._rngs[i] = rng
-            self._gap_buffer[i] = self._draw_gaps(rng)
-            self._gap_next[i] = 0
+        for i, rng in zip(indices, rngs or (), strict=rngs is not None):
+            if rng is not self._rngs[i]:
+                self._rngs[i] = rng
+                self._gap_buffer[i] = self._draw_gaps(rng)
+                self._gap_next[i] = 0
         idx = np.asarray(indices, dtype=np.int64)
         if idx.size == 0:
             return
@@ -111,6 +125,7 @@ class FlappyEngine:
         self.thrust[idx] = False
         self.flapped[idx] = True  # PLE starts every episode with a flap
         self.pipe_x[idx] = C.PIPE_INITIAL_X
+        self._next_pipe[idx] = 0
         for k in range(C.N_PIPES):
             self.pipe_gap_top[idx, k] = self._take_gaps(idx)
         self.alive[idx] = True
@@ -139,6 +154,12 @@ class FlappyEngine:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance every live bird by one agent step (``frame_skip`` frames).
 
+        The whole step is computed at once: the bird's motion over the step comes from
+        :func:`~es_bench.envs.flappy.physics.step_table`; only the next pipe can be in the
+        collision or scoring window during one step (pipes are at least 144 px apart), so the
+        checks of all frames are done on ``(num_envs, frame_skip)`` arrays; a bird that dies
+        stops at its death frame, exactly as PLE stops playing frames after a death.
+
         Args:
             flap: Boolean array, ``True`` where the action is 1 (flap).
             mask: Optional boolean array; birds where it is ``False`` are left untouched.
@@ -147,80 +168,104 @@ class FlappyEngine:
             ``(reward, died, pipes)``: float64 rewards of this step, whether each bird died in
             this step, and the number of pipes passed in this step.
         """
-        flap = np.asarray(flap, dtype=bool)
-        pipes = np.zeros(self.num_envs, dtype=np.int64)
-        frames_survived = np.zeros(self.num_envs, dtype=np.int64)
-        was_alive = self.alive.copy() if mask is None else self.alive & mask
-        for _ in range(self.frame_skip):
-            active = self.alive & was_alive
-            if not active.any():
-                break
-            passed = self._frame(flap, active)
-            pipes += passed
-            frames_survived += self.alive & was_alive
-        died = was_alive & ~self.alive
+        fs = self.frame_skip
+        n = self.num_envs
+        live = self.alive if mask is None else self.alive & mask
+        case = case_index(self.vel, self.thrust, self.flapped, np.asarray(flap, dtype=bool))
+        table = self._table
+        y0 = self.y
+        n1 = self._rows3 + self._next_pipe
+        nx0 = self.pipe_x.ravel()[n1]
+        gap = self.pipe_gap_top.ravel()[n1]
+        span = C.PIPE_SPEED * (fs - 1)  # how far the pipes move between the first and last check
+
+        # Fast screen on whole-step bounds: the lowest and highest y the step's checks see.
+        lo = y0 + table.y_min[case]
+        hi = y0 + table.y_max[case]
+        touches = (nx0 > C.PIPE_HIT_MIN_X) & (nx0 - span < C.PIPE_HIT_MAX_X)
+        inside = (nx0 - span > C.PIPE_HIT_MIN_X) & (nx0 < C.PIPE_HIT_MAX_X)  # every check in window
+        risky = ((hi >= C.GROUND_DEATH_Y) | (lo <= C.CEILING_DEATH_Y) | (touches & ~inside)
+                 | (inside & ((lo <= gap) | (hi > gap + C.GAP_SAFE_BOTTOM_OFFSET))))
+        risky &= live
+        if self.invincible:
+            risky[:] = False
+        # a pipe scores on the one check that sees 83 <= x < 87; it exists iff x0 in [83, 87 + span)
+        pipes = ((nx0 >= C.SCORE_MIN_X) & (nx0 < C.SCORE_MAX_X + span) & live).astype(np.int64)
+        died = np.zeros(n, dtype=bool)
+        death_frame = np.full(n, fs - 1)
+
+        if risky.any():  # frame-by-frame checks for the few birds that may die this step
+            idx = np.flatnonzero(risky)
+            ys = y0[idx, None] + table.dy_start[case[idx]]
+            nx = nx0[idx, None] - self._frame_offsets
+            g = gap[idx, None]
+            dead_f = (((nx > C.PIPE_HIT_MIN_X) & (nx < C.PIPE_HIT_MAX_X)
+                       & ((ys <= g) | (ys > g + C.GAP_SAFE_BOTTOM_OFFSET)))
+                      | (ys >= C.GROUND_DEATH_Y) | (ys <= C.CEILING_DEATH_Y))
+            dies = dead_f.any(axis=1)
+            if dies.any():
+                d_idx = idx[dies]
+                d_frame = dead_f[dies].argmax(axis=1)
+                died[d_idx] = True
+                death_frame[d_idx] = d_frame
+                nxd = nx[dies]
+                counted = self._frame_index <= d_frame[:, None]  # frames played, death included
+                pipes[d_idx] = ((nxd >= C.SCORE_MIN_X) & (nxd < C.SCORE_MAX_X) & counted).sum(axis=1)
+        played = np.where(live, death_frame + 1, 0)  # frames played this step
+
+        # bird state after its last played frame
+        if died.any() or not live.all():
+            last = np.maximum(played - 1, 0)
+            moved = played > 0
+            self.y = np.where(moved, y0 + table.dy_after[case, last], y0)
+            self.vel = np.where(moved, table.vel_after[case, last], self.vel)
+            self.thrust = np.where(moved, table.thrust_after[case, last], self.thrust)
+            self.flapped = np.where(moved, table.flapped_after[case, last], self.flapped)
+        else:
+            self.y = y0 + table.dy_end[case]
+            self.vel = table.vel_end[case]
+            self.thrust = table.thrust_end[case]
+            self.flapped = table.flapped_end[case]
+        self._move_pipes(played, n1)
+        self.alive = self.alive & ~died
+        self.frames += played
+        self.score += pipes
+
         if self.reward_scheme == "paper":
             reward = np.where(died, -1.0, 0.1) + pipes
-        else:
-            reward = 0.1 * frames_survived + pipes + np.where(died, -5.0, 0.0)
-        reward = np.where(was_alive, reward, 0.0)
-        self.score += pipes
-        return reward, died, pipes
+        else:  # +0.1 per frame that ends alive: the frames before the death frame
+            survived = np.where(died, death_frame, played)
+            reward = 0.1 * survived + pipes + np.where(died, -5.0, 0.0)
+        return np.where(live, reward, 0.0), died, pipes
 
-    def _frame(self, flap: np.ndarray, active: np.ndarray) -> np.ndarray:
-        """Play one PLE frame for the ``active`` birds; returns pipes passed in it."""
-        all_active = bool(active.all())
-        y, vel, thrust, flapped = self.y, self.vel, self.thrust, self.flapped
-        px, gap = self.pipe_x, self.pipe_gap_top
+    def _move_pipes(self, played: np.ndarray, next_flat: np.ndarray) -> None:
+        """Move pipes by the frames played, recycling the one that left the screen (PLE order).
 
-        # 1. input
-        do_flap = flap & (y > C.FLAP_MIN_Y) & active
-        vel = np.where(do_flap, 0.0, vel)
-        flapped = flapped | do_flap
-
-        # 2. collisions, scoring and recycling on the previous frame's positions
-        in_window = (px > C.PIPE_HIT_MIN_X) & (px < C.PIPE_HIT_MAX_X)
-        yy = y[:, None]
-        outside_gap = (yy <= gap) | (yy > gap + C.GAP_SAFE_BOTTOM_OFFSET)
-        hit_pipe = (in_window & outside_gap).any(axis=1)
-        passed = ((px >= C.SCORE_MIN_X) & (px < C.SCORE_MAX_X)).sum(axis=1)
-        dead = hit_pipe | (y >= C.GROUND_DEATH_Y) | (y <= C.CEILING_DEATH_Y)
-        if self.invincible:
-            dead = np.zeros_like(dead)
-
-        recycle = (px < C.PIPE_RECYCLE_BELOW_X) & active[:, None]
+        Pipes keep their cyclic order, so the only pipe that can leave the screen is the one
+        behind the next pipe.
+        """
+        pf = played.astype(np.float64)
+        prev_flat = self._rows3 + (self._next_pipe + C.N_PIPES - 1) % C.N_PIPES
+        flat_x = self.pipe_x.ravel()
+        x0 = flat_x[prev_flat]
+        # recycled at the first played frame f whose check sees x0 - 4f < -52
+        recycle = (x0 - C.PIPE_SPEED * (pf - 1) < C.PIPE_RECYCLE_BELOW_X) & (played > 0)
+        px = self.pipe_x - C.PIPE_SPEED * pf[:, None]
         if recycle.any():
-            rows, cols = np.nonzero(recycle)
-            order = np.argsort(rows, kind="stable")  # at most one pipe per bird per frame
-            rows, cols = rows[order], cols[order]
-            px = px.copy()
-            px[rows, cols] = C.PIPE_RECYCLE_X
-            gap[rows, cols] = self._take_gaps(rows)
-
-        # 3. bird physics (PLE's BirdPlayer.update)
-        gravity = (vel < C.MAX_DROP_SPEED) & ~thrust
-        vel = vel + np.where(gravity, C.GRAVITY, 0.0)
-        do_thrust = flapped & ~thrust
-        vel = vel - np.where(do_thrust, C.FLAP_POWER, 0.0)
-        new_thrust = do_thrust
-        new_flapped = flapped & do_thrust
-        new_y = y + vel
-
-        # 4. pipes
-        new_px = px - C.PIPE_SPEED
-
-        if all_active:
-            self.y, self.vel, self.thrust, self.flapped, self.pipe_x = (
-                new_y, vel, new_thrust, new_flapped, new_px)
-        else:
-            self.y = np.where(active, new_y, self.y)
-            self.vel = np.where(active, vel, self.vel)
-            self.thrust = np.where(active, new_thrust, self.thrust)
-            self.flapped = np.where(active, new_flapped, self.flapped)
-            self.pipe_x = np.where(active[:, None], new_px, self.pipe_x)
-        self.alive = self.alive & ~(dead & active)
-        self.frames += active
-        return np.where(active, passed, 0)
+            rows = np.flatnonzero(recycle)
+            xr = x0[rows]
+            first = np.where(xr + 52.0 >= 0, np.floor((xr + 52.0) / C.PIPE_SPEED) + 1, 0.0)
+            remaining = pf[rows] - first  # frames after (and including) the recycling one
+            new_x = np.full(rows.size, C.PIPE_RECYCLE_X)
+            for _ in range(int(remaining.max())):  # sequential subtraction, as PLE does
+                new_x = np.where(remaining > 0, new_x - C.PIPE_SPEED, new_x)
+                remaining = remaining - 1
+            px.ravel()[prev_flat[rows]] = new_x
+            self.pipe_gap_top.ravel()[prev_flat[rows]] = self._take_gaps(rows)
+        self.pipe_x = px
+        # the next pipe is the first, in cyclic order, whose right edge is ahead of the bird
+        passed = px.ravel()[next_flat] <= C.PIPE_HIT_MIN_X
+        self._next_pipe = np.where(passed, (self._next_pipe + 1) % C.N_PIPES, self._next_pipe)
 
     # ----------------------------------------------------------- observation
     def game_state(self) -> np.ndarray:
@@ -229,23 +274,21 @@ class FlappyEngine:
         Columns: player y, player velocity, next pipe horizontal distance (pipe centre minus
         bird x), next pipe gap top y, next pipe gap bottom y, then the same three for the pipe
         after it. "Next" pipes are the two nearest pipes whose right edge is still ahead of the
-        bird's x (PLE's rule).
+        bird's x (PLE's rule); pipes keep their cyclic order, so they are found by index.
         """
-        ahead = self.pipe_x + C.PIPE_WIDTH / 2 > C.BIRD_X
-        key = np.where(ahead, self.pipe_x, np.inf)
-        order = np.argsort(key, axis=1, kind="stable")[:, :2]
-        rows = self._rows[:, None]
-        nx = self.pipe_x[rows, order]
-        top = self.pipe_gap_top[rows, order].astype(np.float64)
+        n1 = self._rows3 + self._next_pipe
+        n2 = self._rows3 + (self._next_pipe + 1) % C.N_PIPES
+        px = self.pipe_x.ravel()
+        gap = self.pipe_gap_top.ravel()
         out = np.empty((self.num_envs, N_FEATURES), dtype=np.float64)
         out[:, 0] = self.y
         out[:, 1] = self.vel
-        out[:, 2] = nx[:, 0] - C.BIRD_X
-        out[:, 3] = top[:, 0]
-        out[:, 4] = top[:, 0] + C.PIPE_GAP
-        out[:, 5] = nx[:, 1] - C.BIRD_X
-        out[:, 6] = top[:, 1]
-        out[:, 7] = top[:, 1] + C.PIPE_GAP
+        out[:, 2] = px[n1] - C.BIRD_X
+        out[:, 3] = gap[n1]
+        out[:, 4] = out[:, 3] + C.PIPE_GAP
+        out[:, 5] = px[n2] - C.BIRD_X
+        out[:, 6] = gap[n2]
+        out[:, 7] = out[:, 6] + C.PIPE_GAP
         return out
 
 

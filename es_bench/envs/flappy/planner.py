@@ -87,6 +87,7 @@ def _broadcast_pipes(src: FlappyEngine, dst: FlappyEngine) -> None:
     dst.pipe_gap_top[:] = src.pipe_gap_top[0]
     dst._gap_buffer[:] = src._gap_buffer[0]
     dst._gap_next[:] = src._gap_next[0]
+    dst._next_pipe[:] = src._next_pipe[0]
     dst.score[:] = src.score[0]
     dst.frames[:] = src.frames[0]
 
@@ -96,6 +97,7 @@ def _copy_pipes(src: FlappyEngine, row: int, dst: FlappyEngine) -> None:
     dst.pipe_x[0] = src.pipe_x[row]
     dst.pipe_gap_top[0] = src.pipe_gap_top[row]
     dst._gap_next[0] = src._gap_next[row]
+    dst._next_pipe[0] = src._next_pipe[row]
     dst.score[0] = src.score[row]
     dst.frames[0] = src.frames[row]
 

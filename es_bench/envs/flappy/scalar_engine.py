@@ -14,6 +14,7 @@ import numpy as np
 
 from es_bench.envs.flappy import constants as C
 from es_bench.envs.flappy.engine import OBS_CENTRE, OBS_HALF_RANGE
+from es_bench.envs.flappy.physics import bird_frame
 
 _CENTRE = [float(v) for v in OBS_CENTRE]
 _HALF = [float(v) for v in OBS_HALF_RANGE]
@@ -40,10 +41,15 @@ class ScalarFlappyEngine:
         self._rng: np.random.Generator | None = None
 
     def reset(self, rng: np.random.Generator) -> None:
-        """Start a new episode drawing gaps from ``rng``."""
-        self._rng = rng
-        self._gaps = self._draw()
-        self._next = 0
+        """Start a new episode drawing gaps from ``rng``.
+
+        A new generator (a new seed) starts a fresh gap sequence; the same generator carries on
+        with the current one, as in the batched engine.
+        """
+        if rng is not self._rng:
+            self._rng = rng
+            self._gaps = self._draw()
+            self._next = 0
         self.y = C.BIRD_START_Y
         self.vel = 0.0
         self.thrust = False
@@ -86,11 +92,7 @@ class ScalarFlappyEngine:
 
     def _frame(self, flap: bool) -> int:
         y = self.y
-        vel = self.vel
-        flapped = self.flapped
-        if flap and y > C.FLAP_MIN_Y:
-            vel = 0.0
-            flapped = True
+        # PLE checks collisions on the previous frame's positions, then moves the bird
         dead = y >= C.GROUND_DEATH_Y or y <= C.CEILING_DEATH_Y
         passed = 0
         px = self.pipe_x
@@ -106,18 +108,8 @@ class ScalarFlappyEngine:
             if x < C.PIPE_RECYCLE_BELOW_X:
                 px[k] = C.PIPE_RECYCLE_X
                 gaps[k] = self._take()
-        thrust = self.thrust
-        if vel < C.MAX_DROP_SPEED and not thrust:
-            vel = vel + C.GRAVITY
-        if flapped and not thrust:
-            vel = vel - C.FLAP_POWER
-            self.thrust = True
-            self.flapped = True
-        else:
-            self.thrust = False
-            self.flapped = False
-        self.vel = vel
-        self.y = y + vel
+        self.y, self.vel, self.thrust, self.flapped = bird_frame(
+            y, self.vel, self.thrust, self.flapped, flap)
         for k in range(C.N_PIPES):
             px[k] -= C.PIPE_SPEED
         if dead:

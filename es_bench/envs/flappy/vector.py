@@ -101,6 +101,11 @@ class FlappyBirdVectorEnv(VectorEnv):
             raise bad_value("seed", seed, f"give an int or a list of {self.num_envs} seeds")
         return seeds
 
+    def _autoreset(self, indices: np.ndarray) -> None:
+        self.engine.reset(indices)  # every sub-env has its generator after the first reset()
+        self._steps[indices] = 0
+        self._needs_reset[indices] = False
+
     def _reset_envs(self, indices: np.ndarray, seeds: list[int | None]) -> None:
         rngs = []
         for i in indices:
@@ -133,12 +138,14 @@ class FlappyBirdVectorEnv(VectorEnv):
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every sub-env with ``actions`` (shape ``(num_envs,)``, values 0 or 1)."""
+        if self._rngs[0] is None:
+            raise RuntimeError("step() called before reset(); call reset() first")
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs,):
             raise ValueError(f"actions must have shape ({self.num_envs},), got {actions.shape}")
         restarting = self._needs_reset.copy()
         if restarting.any():
-            self._reset_envs(np.flatnonzero(restarting), [None] * self.num_envs)
+            self._autoreset(np.flatnonzero(restarting))
         flap = (actions == 1) & ~restarting
         reward, terminated, _ = self.engine.step(flap, None if not restarting.any() else ~restarting)
         self._steps += ~restarting
@@ -162,7 +169,7 @@ class FlappyBirdVectorEnv(VectorEnv):
             info["_final_obs"] = done.copy()
             info["final_info"] = {k: v.copy() for k, v in info.items() if not k.startswith("final")}
             info["_final_info"] = done.copy()
-            self._reset_envs(np.flatnonzero(done), [None] * self.num_envs)
+            self._autoreset(np.flatnonzero(done))
             obs, fresh = self._obs(), self._info()
             info.update({k: fresh[k] for k in ("score", "frames")})
         return obs, reward, terminated, truncated, info

@@ -1,0 +1,118 @@
+"""The bird's equations of motion (PLE's ``BirdPlayer.flap`` + ``update``), in one place.
+
+:func:`bird_frame` is the single source of the bird rules: the scalar engine calls it every
+frame, and the batched engine tabulates it once per frame skip (:func:`step_table`) so that a
+whole agent step of N birds is a few table look-ups.
+
+A live bird always has ``y > -48`` at the start of a frame (it dies on the frame its ``y <= 0``
+is checked, and the velocity is at least -8), so PLE's "no flap above y = -48" rule never
+applies to a live bird, and a step's motion depends only on ``(vel, thrust, flapped, action)``.
+Velocities are integers from -8 to 10, so there are 19 * 2 * 2 * 2 = 152 distinct cases.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from es_bench.envs.flappy import constants as C
+
+VEL_MIN = -8
+VEL_MAX = int(C.MAX_DROP_SPEED)
+N_VEL = VEL_MAX - VEL_MIN + 1
+
+
+def bird_frame(
+    y: float, vel: float, thrust: bool, flapped: bool, flap: bool
+) -> tuple[float, float, bool, bool]:
+    """Advance the bird by one frame.
+
+    Args:
+        y: Bird centre y at the start of the frame.
+        vel: Vertical velocity.
+        thrust: Whether the thrust was applied on the previous frame (PLE ``thrust_time > 0``).
+        flapped: Whether a flap is armed.
+        flap: Whether the flap key is pressed this frame.
+
+    Returns:
+        ``(y, vel, thrust, flapped)`` after the frame.
+    """
+    if flap and y > C.FLAP_MIN_Y:
+        vel = 0.0
+        flapped = True
+    if vel < C.MAX_DROP_SPEED and not thrust:
+        vel = vel + C.GRAVITY
+    if flapped and not thrust:
+        vel = vel - C.FLAP_POWER
+        thrust, flapped = True, True
+    else:
+        thrust, flapped = False, False
+    return y + vel, vel, thrust, flapped
+
+
+def case_index(vel: np.ndarray, thrust: np.ndarray, flapped: np.ndarray, flap: np.ndarray) -> np.ndarray:
+    """Row of :class:`StepTable` for each bird (vectorised)."""
+    vi = vel.astype(np.intp) - VEL_MIN
+    return ((vi * 2 + thrust) * 2 + flapped) * 2 + flap
+
+
+@dataclass(frozen=True)
+class StepTable:
+    """The motion of a bird over one agent step, for each of the 152 cases.
+
+    Attributes:
+        dy_start: ``(152, frame_skip)``: y offset at the start of each frame (where PLE checks
+            collisions), relative to the y at the start of the step.
+        dy_after: ``(152, frame_skip)``: y offset after each frame's move.
+        vel_after: ``(152, frame_skip)``: velocity after each frame.
+        thrust_after: ``(152, frame_skip)`` bool.
+        flapped_after: ``(152, frame_skip)`` bool.
+        y_min: ``(152,)``: lowest ``dy_start`` of the step (the highest point on screen).
+        y_max: ``(152,)``: highest ``dy_start`` of the step.
+        dy_end, vel_end, thrust_end, flapped_end: ``(152,)``: the last column of the ``*_after``
+            tables, contiguous for the fast path.
+    """
+
+    dy_start: np.ndarray
+    dy_after: np.ndarray
+    vel_after: np.ndarray
+    thrust_after: np.ndarray
+    flapped_after: np.ndarray
+    y_min: np.ndarray
+    y_max: np.ndarray
+    dy_end: np.ndarray
+    vel_end: np.ndarray
+    thrust_end: np.ndarray
+    flapped_end: np.ndarray
+
+
+@lru_cache(maxsize=8)
+def step_table(frame_skip: int) -> StepTable:
+    """Tabulate :func:`bird_frame` over one agent step of ``frame_skip`` frames."""
+    rows = N_VEL * 8
+    shape = (rows, frame_skip)
+    dy_start, dy_after, vel_after = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    thrust_after, flapped_after = np.zeros(shape, bool), np.zeros(shape, bool)
+    for v in range(VEL_MIN, VEL_MAX + 1):
+        for thrust0 in (False, True):
+            for flapped0 in (False, True):
+                for flap in (False, True):
+                    r = int(case_index(np.array([v]), np.array([thrust0]), np.array([flapped0]),
+                                       np.array([flap]))[0])
+                    # start high enough that the "y > -48" rule never bites
+                    y, vel, thrust, flapped = 1000.0, float(v), thrust0, flapped0
+                    for f in range(frame_skip):
+                        dy_start[r, f] = y - 1000.0
+                        y, vel, thrust, flapped = bird_frame(y, vel, thrust, flapped, flap)
+                        dy_after[r, f] = y - 1000.0
+                        vel_after[r, f] = vel
+                        thrust_after[r, f] = thrust
+                        flapped_after[r, f] = flapped
+    return StepTable(
+        dy_start, dy_after, vel_after, thrust_after, flapped_after,
+        y_min=dy_start.min(axis=1), y_max=dy_start.max(axis=1),
+        dy_end=dy_after[:, -1].copy(), vel_end=vel_after[:, -1].copy(),
+        thrust_end=thrust_after[:, -1].copy(), flapped_end=flapped_after[:, -1].copy(),
+    )
