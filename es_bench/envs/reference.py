@@ -5,9 +5,15 @@ Protocols use them for "X% of optimal": ``threshold = random + X * (optimal - ra
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass
+from importlib import resources
 
 from es_bench.errors import ConfigError
+
+# Measured random-policy returns, inside es_bench/envs; scripts/measure_random_scores.py writes it.
+RANDOM_SCORES_FILE = ("data", "random_scores.json")
 
 
 @dataclass(frozen=True)
@@ -35,6 +41,30 @@ _REFERENCES: dict[str, ReferenceScores] = {}
 def add_reference(ref: ReferenceScores) -> None:
     """Register the reference scores of an environment (used by es_bench.envs modules)."""
     _REFERENCES[ref.env_id] = ref
+
+
+def measured_random(env_id: str) -> tuple[float, str]:
+    """Return the measured random-policy return of ``env_id`` and its source line.
+
+    Reads ``es_bench/envs/data/random_scores.json``, which ``scripts/measure_random_scores.py``
+    writes (mean over its episodes, with the episode count, seed and es_bench version).
+
+    Args:
+        env_id: A registered id such as ``"es_bench/Hopper-v0"``.
+
+    Returns:
+        ``(mean, source)``; ``(nan, "not measured yet: ...")`` if the file has no entry.
+    """
+    try:
+        folder, name = RANDOM_SCORES_FILE
+        text = (resources.files("es_bench.envs") / folder / name).read_text()
+        entry = json.loads(text)["envs"][_canonical(env_id)]
+    except (FileNotFoundError, KeyError, json.JSONDecodeError):
+        return math.nan, "not measured yet: run scripts/measure_random_scores.py"
+    return float(entry["mean"]), (
+        f"uniform random policy, mean of {entry['episodes']} episodes (seed {entry['seed']}), "
+        f"scripts/measure_random_scores.py (es_bench {entry['es_bench_version']})"
+    )
 
 
 def _canonical(env_id: str) -> str:
@@ -76,4 +106,6 @@ def all_reference_scores() -> list[ReferenceScores]:
 def _load_all() -> None:
     # Each env module registers its reference scores on import; importing them is cheap
     # (no ALE/MuJoCo import happens at module level).
-    import es_bench.envs.flappy.reference  # noqa: F401
+    import es_bench.envs.atari
+    import es_bench.envs.flappy.reference
+    import es_bench.envs.mujoco  # noqa: F401

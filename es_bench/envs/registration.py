@@ -29,10 +29,35 @@ def _register_flappy() -> None:
 
 def _register_atari() -> None:
     """Register es_bench/Breakout-v0 and es_bench/BreakoutRAM-v0 (see es_bench.envs.atari)."""
+    from es_bench.envs import atari  # imports no ale_py
+
+    _register(
+        atari.BREAKOUT_ID,
+        entry_point="es_bench.envs.atari:make_breakout",
+        vector_entry_point="es_bench.envs.atari:make_breakout_vector",
+        max_episode_steps=atari.MAX_EPISODE_STEPS,
+    )
+    _register(
+        atari.BREAKOUT_RAM_ID,
+        entry_point="es_bench.envs.atari:make_breakout_ram",
+        max_episode_steps=atari.MAX_EPISODE_STEPS,
+    )
 
 
 def _register_mujoco() -> None:
     """Register es_bench/HalfCheetah-v0, Hopper-v0, Walker2d-v0 (see es_bench.envs.mujoco)."""
+    from es_bench.envs import mujoco  # imports no mujoco
+
+    for env_id, factory in (
+        (mujoco.HALF_CHEETAH_ID, "make_half_cheetah"),
+        (mujoco.HOPPER_ID, "make_hopper"),
+        (mujoco.WALKER2D_ID, "make_walker2d"),
+    ):
+        _register(
+            env_id,
+            entry_point=f"es_bench.envs.mujoco:{factory}",
+            max_episode_steps=mujoco.MAX_EPISODE_STEPS,
+        )
 
 
 def register_envs() -> None:

@@ -14,16 +14,14 @@ return in the real env on seeds where surviving is possible.
 
 from __future__ import annotations
 
-import json
 from functools import lru_cache
-from importlib import resources
 
 import numpy as np
 from gymnasium.utils import seeding
 
 from es_bench.envs.flappy import constants as C
 from es_bench.envs.flappy.engine import FlappyEngine
-from es_bench.envs.reference import ReferenceScores, add_reference
+from es_bench.envs.reference import ReferenceScores, add_reference, measured_random
 
 FLAPPY_ID = "FlappyBird-v0"
 
@@ -61,21 +59,8 @@ def optimal_return(
     return round(0.1 * max_episode_steps * frame_skip + pipes, 6)
 
 
-def _measured_random() -> tuple[float, str]:
-    path = resources.files("es_bench.envs") / "data" / "random_scores.json"
-    try:
-        data = json.loads(path.read_text())
-        entry = data["envs"][FLAPPY_ID]
-    except (FileNotFoundError, KeyError, json.JSONDecodeError):
-        return float("nan"), "not measured yet: run scripts/measure_random_scores.py"
-    return float(entry["mean"]), (
-        f"uniform random policy, {entry['episodes']} episodes, "
-        f"scripts/measure_random_scores.py (es_bench {data.get('es_bench_version', '?')})"
-    )
-
-
 def _register() -> None:
-    random, random_source = _measured_random()
+    random, random_source = measured_random(FLAPPY_ID)
     add_reference(ReferenceScores(
         env_id=FLAPPY_ID,
         random=random,

@@ -1,0 +1,236 @@
+"""es_bench/Breakout-v0 and es_bench/BreakoutRAM-v0: preprocessing done once, spaces, vector env."""
+
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import es_bench  # noqa: F401
+from es_bench.errors import ConfigError, MissingDependencyError
+
+pytest.importorskip("ale_py")
+
+from es_bench.envs.atari import (
+    BREAKOUT_ID,
+    BREAKOUT_RAM_ID,
+    MAX_EPISODE_STEPS,
+    AlePreprocessing,
+    resize_area,
+)
+
+IDS = [BREAKOUT_ID, BREAKOUT_RAM_ID]
+
+
+def frame_number(env) -> int:
+    return env.unwrapped.ale.getEpisodeFrameNumber()
+
+
+def test_registration():
+    for env_id in IDS:
+        spec = gym.spec(env_id)
+        assert spec.max_episode_steps == MAX_EPISODE_STEPS == 27_000
+    assert gym.spec(BREAKOUT_ID).vector_entry_point == "es_bench.envs.atari:make_breakout_vector"
+
+
+def test_importing_es_bench_imports_neither_ale_nor_mujoco():
+    code = "import sys, es_bench; print('ale_py' in sys.modules, 'mujoco' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+def test_missing_ale_py_gives_the_install_hint(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ale_py", None)  # makes `import ale_py` fail
+    with pytest.raises(MissingDependencyError, match=r"pip install 'es-bench\[atari\]'"):
+        gym.make(BREAKOUT_ID)
+
+
+def test_pixel_spaces():
+    env = gym.make(BREAKOUT_ID)
+    assert env.observation_space == gym.spaces.Box(0, 255, (4, 84, 84), np.uint8)
+    assert env.action_space == gym.spaces.Discrete(4)
+    assert env.unwrapped.get_action_meanings() == ["NOOP", "FIRE", "RIGHT", "LEFT"]
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.uint8 and obs in env.observation_space
+    assert (obs[:3] == 0).all() and obs[3].any()  # zero padding, newest frame last
+    for _ in range(3):
+        obs, *_ = env.step(env.action_space.sample())
+    assert obs in env.observation_space and obs.reshape(4, -1).any(axis=1).all()
+
+
+def test_ram_spaces():
+    env = gym.make(BREAKOUT_RAM_ID)
+    assert env.observation_space == gym.spaces.Box(0.0, 1.0, (128,), np.float32)
+    assert env.action_space == gym.spaces.Discrete(4)
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.float32 and obs in env.observation_space
+    raw = env.unwrapped.ale.getRAM()
+    np.testing.assert_array_equal(obs, raw.astype(np.float32) / 255)
+    obs, *_ = env.step(1)
+    np.testing.assert_array_equal(obs * 255, env.unwrapped.ale.getRAM())
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_one_agent_step_advances_the_emulator_exactly_four_frames(env_id):
+    env = gym.make(env_id)
+    assert env.unwrapped._frameskip == 1  # the emulator itself never skips
+    env.reset(seed=3)
+    env.action_space.seed(3)
+    for _ in range(50):
+        before = frame_number(env)
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        assert not (terminated or truncated)
+        assert frame_number(env) - before == 4
+        assert info["episode_frame_number"] == frame_number(env)
+
+
+def test_frame_skip_inside_ale_is_rejected():
+    from ale_py.env import AtariEnv
+
+    with pytest.raises(ValueError, match="skipped twice"):
+        AlePreprocessing(AtariEnv("breakout", obs_type="grayscale", frameskip=4))
+
+
+def test_fire_and_noop_reset():
+    env = gym.make(BREAKOUT_ID, noop_max=0)
+    _, info = env.reset(seed=0)
+    assert info["episode_frame_number"] == 1  # only the FIRE frame
+    env = gym.make(BREAKOUT_ID)
+    env.reset(seed=0)  # later resets draw their no-ops from the same generator
+    starts = {env.reset()[1]["episode_frame_number"] for _ in range(60)}
+    assert min(starts) >= 1 and max(starts) <= 29 and len(starts) > 10
+
+
+def test_seeded_reset_is_deterministic():
+    env = gym.make(BREAKOUT_ID)
+    a, _ = env.reset(seed=5)
+    rollout_a = [env.step(i % 4)[0] for i in range(30)]
+    b, _ = env.reset(seed=5)
+    rollout_b = [env.step(i % 4)[0] for i in range(30)]
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(np.array(rollout_a), np.array(rollout_b))
+
+
+def test_full_game_episode_with_raw_score_and_optional_clipping():
+    env = gym.make(BREAKOUT_ID, clip_rewards=True, repeat_action_probability=0.0)
+    env.reset(seed=1)
+    env.action_space.seed(1)
+    lives, clipped, raw, info = [], 0.0, 0.0, {}
+    terminated = truncated = False
+    while not (terminated or truncated):
+        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert -1.0 <= reward <= 1.0
+        clipped += reward
+        raw += info["raw_reward"]
+        lives.append(info["lives"])
+    assert terminated and not truncated
+    assert lives[0] == 5 and lives[-1] == 0 and sorted(lives, reverse=True) == lives
+    assert info["raw_score"] == raw >= clipped
+
+
+def test_bad_kwargs_raise_config_error():
+    with pytest.raises(ConfigError, match=r"invalid repeat_action_probability: got 1\.5"):
+        gym.make(BREAKOUT_ID, repeat_action_probability=1.5)
+    with pytest.raises(ConfigError, match="invalid noop_max: got -1"):
+        gym.make(BREAKOUT_RAM_ID, noop_max=-1)
+    with pytest.raises(ConfigError, match="invalid clip_rewards"):
+        gym.make(BREAKOUT_ID, clip_rewards="yes")
+    with pytest.raises(ConfigError, match="invalid render_mode"):
+        gym.make_vec(BREAKOUT_ID, num_envs=2, render_mode="rgb_array")
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_gymnasium_and_sb3_env_checkers(env_id):
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "env is wrapped" notes: we check the documented stack
+        gym_check(gym.make(env_id), skip_render_check=True)
+        sb3_check(gym.make(env_id), warn=False)
+
+
+def test_resize_area_basic_properties():
+    flat = np.full((210, 160), 77, np.uint8)
+    np.testing.assert_array_equal(resize_area(flat), np.full((84, 84), 77, np.uint8))
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, (210, 160), dtype=np.uint8)
+    out = resize_area(img).astype(float)
+    assert abs(out.mean() - img.mean()) < 0.5  # area averaging preserves the mean
+
+
+# ---------------------------------------------------------------------------------------------
+# Vector env (ALE's native AtariVectorEnv)
+
+
+def test_vector_spaces_match_the_scalar_env():
+    venv = gym.make_vec(BREAKOUT_ID, num_envs=3)
+    env = gym.make(BREAKOUT_ID)
+    assert type(venv.unwrapped).__name__ == "AtariVectorEnv"
+    assert venv.single_observation_space == env.observation_space
+    assert venv.single_action_space == env.action_space
+    obs, info = venv.reset(seed=0)
+    assert obs.shape == (3, 4, 84, 84) and obs.dtype == np.uint8
+    obs, reward, *_, info = venv.step(np.ones(3, dtype=np.int32))
+    assert obs.shape == (3, 4, 84, 84) and obs.dtype == np.uint8
+    assert reward.dtype == np.float64 and info["raw_score"].shape == (3,)
+    venv.close()
+
+
+def test_vector_clip_rewards_keeps_raw_score():
+    venv = gym.make_vec(BREAKOUT_ID, num_envs=4, clip_rewards=True, noop_max=0)
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    clipped = np.zeros(4)
+    for _ in range(150):
+        _, reward, terminated, truncated, info = venv.step(rng.integers(0, 4, 4))
+        assert not (terminated | truncated).any()
+        assert ((reward >= -1) & (reward <= 1)).all()
+        np.testing.assert_array_equal(np.clip(info["raw_reward"], -1, 1), reward)
+        clipped += reward
+    assert (info["raw_score"] >= clipped).all() and info["raw_score"].sum() > 0
+    venv.close()
+
+
+@pytest.mark.parametrize("sticky", [0.0, 0.25])
+def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky):
+    """Sub-env i of the vector env seeded s equals the scalar env seeded s + i, step for step.
+
+    With no-op starts off (noop_max=0) everything agrees bit for bit, sticky actions, episode
+    ends and the autoreset included, except one thing ALE does: on a truncation step its C++
+    loop stops before capturing the last frame, so that one final observation differs.
+    """
+    n, cap, steps, seed = 2, 180, 400, 5  # a rollout with both game overs and truncations
+    kwargs = dict(noop_max=0, repeat_action_probability=sticky, max_episode_steps=cap)
+    venv = gym.make_vec(BREAKOUT_ID, num_envs=n, **kwargs)
+    envs = [gym.make(BREAKOUT_ID, **kwargs) for _ in range(n)]
+    vobs, _ = venv.reset(seed=seed)
+    ended = [False] * n
+    for i, env in enumerate(envs):
+        obs, _ = env.reset(seed=seed + i)
+        np.testing.assert_array_equal(obs, vobs[i])
+    actions = np.random.default_rng(seed).integers(0, 4, (steps, n))
+    game_overs = truncations = 0
+    for t in range(steps):
+        vobs, vrew, vterm, vtrunc, vinfo = venv.step(actions[t])
+        for i, env in enumerate(envs):
+            if ended[i]:  # the vector env's NEXT_STEP autoreset
+                obs, info = env.reset()
+                rew, term, trunc = 0.0, False, False
+            else:
+                obs, rew, term, trunc, info = env.step(int(actions[t, i]))
+            ended[i] = term or trunc
+            game_overs += term
+            truncations += trunc
+            assert (rew, term, trunc) == (vrew[i], vterm[i], vtrunc[i]), (t, i)
+            assert info["episode_frame_number"] == vinfo["episode_frame_number"][i]
+            assert info["lives"] == vinfo["lives"][i]
+            assert info["raw_score"] == vinfo["raw_score"][i]
+            if trunc:  # ALE's last-frame quirk: only the newest frame may differ
+                np.testing.assert_array_equal(obs[:3], vobs[i][:3])
+            else:
+                np.testing.assert_array_equal(obs, vobs[i], err_msg=f"step {t}, env {i}")
+    assert game_overs >= 1 and truncations >= 1
+    venv.close()

@@ -1,0 +1,87 @@
+"""es_bench/HalfCheetah-v0, Hopper-v0, Walker2d-v0: Gymnasium's v5 tasks with kwargs passed on."""
+
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import es_bench  # noqa: F401
+from es_bench.errors import ConfigError, MissingDependencyError
+
+pytest.importorskip("mujoco")
+
+from es_bench.envs.mujoco import (
+    HALF_CHEETAH_ID,
+    HOPPER_ID,
+    MAX_EPISODE_STEPS,
+    TASKS,
+    WALKER2D_ID,
+)
+
+SHAPES = {HALF_CHEETAH_ID: (17, 6), HOPPER_ID: (11, 3), WALKER2D_ID: (17, 6)}
+V5_CLASS = {HALF_CHEETAH_ID: "HalfCheetahEnv", HOPPER_ID: "HopperEnv", WALKER2D_ID: "Walker2dEnv"}
+
+
+@pytest.mark.parametrize("env_id", list(TASKS))
+def test_spaces_and_registration(env_id):
+    assert gym.spec(env_id).max_episode_steps == MAX_EPISODE_STEPS == 1000
+    env = gym.make(env_id)
+    assert type(env.unwrapped).__name__ == V5_CLASS[env_id]
+    assert type(env.unwrapped).__module__.endswith("_v5")
+    n_obs, n_act = SHAPES[env_id]
+    assert env.observation_space.shape == (n_obs,) and env.observation_space.dtype == np.float64
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (n_act,), np.float32)
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.float64 and obs in env.observation_space
+
+
+@pytest.mark.parametrize("env_id", list(TASKS))
+def test_gymnasium_and_sb3_env_checkers(env_id):
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # unbounded Box warnings: v5's observation is unbounded
+        gym_check(gym.make(env_id).unwrapped, skip_render_check=True)
+        sb3_check(gym.make(env_id), warn=False)
+
+
+def test_paper_kwargs_are_passed_through():
+    env = gym.make(HOPPER_ID, ctrl_cost_weight=0.01, reset_noise_scale=0.1, healthy_reward=2.0)
+    base = env.unwrapped
+    assert (base._ctrl_cost_weight, base._reset_noise_scale, base._healthy_reward) == (0.01, 0.1, 2.0)
+    env = gym.make(HALF_CHEETAH_ID, forward_reward_weight=2.0)
+    assert env.unwrapped._forward_reward_weight == 2.0
+    assert env.spec.kwargs == {"forward_reward_weight": 2.0}
+
+
+def test_unknown_kwarg_is_a_config_error_with_a_suggestion():
+    with pytest.raises(ConfigError, match="got 'ctrl_cost'; did you mean 'ctrl_cost_weight'"):
+        gym.make(WALKER2D_ID, ctrl_cost=0.1)
+
+
+def test_missing_mujoco_gives_the_install_hint(monkeypatch):
+    monkeypatch.setitem(sys.modules, "mujoco", None)
+    with pytest.raises(MissingDependencyError, match=r"pip install 'es-bench\[mujoco\]'"):
+        gym.make(HOPPER_ID)
+
+
+def test_half_cheetah_episode_is_truncated_at_1000_steps():
+    env = gym.make(HALF_CHEETAH_ID)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    steps, truncated = 0, False
+    while not truncated:
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert not terminated
+        steps += 1
+    assert steps == 1000
+
+
+def test_seeded_reset_is_deterministic():
+    env = gym.make(WALKER2D_ID)
+    a, _ = env.reset(seed=4)
+    b, _ = env.reset(seed=4)
+    np.testing.assert_array_equal(a, b)

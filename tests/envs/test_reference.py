@@ -1,0 +1,99 @@
+"""Reference scores: every registered env has measured random and sourced optimal returns."""
+
+import json
+import math
+from importlib import resources
+
+import gymnasium as gym
+import pytest
+
+import es_bench
+from es_bench.envs import reference_scores, threshold_return
+from es_bench.envs.reference import all_reference_scores, measured_random
+from es_bench.errors import ConfigError
+
+WRAPPED = [
+    "es_bench/Breakout-v0",
+    "es_bench/BreakoutRAM-v0",
+    "es_bench/HalfCheetah-v0",
+    "es_bench/Hopper-v0",
+    "es_bench/Walker2d-v0",
+]
+PAPER_MAX = {"es_bench/HalfCheetah-v0": 8000.0, "es_bench/Hopper-v0": 2500.0, "es_bench/Walker2d-v0": 5000.0}
+
+
+def stored() -> dict:
+    text = (resources.files("es_bench.envs") / "data" / "random_scores.json").read_text()
+    return json.loads(text)
+
+
+def registered_ids() -> list[str]:
+    return sorted(
+        k
+        for k, s in gym.registry.items()
+        if isinstance(s.entry_point, str) and s.entry_point.startswith("es_bench.")
+    )
+
+
+def test_every_registered_env_has_reference_scores():
+    ids = registered_ids()
+    assert set(WRAPPED) <= set(ids)
+    assert [r.env_id for r in all_reference_scores()] == sorted(r.env_id for r in all_reference_scores())
+    for env_id in ids:
+        ref = reference_scores(env_id)
+        assert math.isfinite(ref.random), (env_id, ref.random_source)
+        assert math.isfinite(ref.optimal) and ref.optimal > ref.random
+        assert ref.random_source and ref.optimal_source
+
+
+@pytest.mark.parametrize("env_id", WRAPPED)
+def test_random_scores_are_measured_by_the_script(env_id):
+    entry = stored()["envs"][env_id]
+    assert entry["episodes"] >= 20 and {"seed", "es_bench_version", "std", "sem"} <= set(entry)
+    ref = reference_scores(env_id)
+    assert ref.random == entry["mean"]
+    assert "scripts/measure_random_scores.py" in ref.random_source
+    assert f"{entry['episodes']} episodes" in ref.random_source
+
+
+def test_optimal_scores():
+    for env_id, value in PAPER_MAX.items():
+        assert reference_scores(env_id).optimal == value
+        assert "max" in reference_scores(env_id).optimal_source
+    for env_id in ("es_bench/Breakout-v0", "es_bench/BreakoutRAM-v0"):
+        ref = reference_scores(env_id)
+        assert ref.optimal == 30.5 and "human" in ref.optimal_source
+
+
+def test_threshold_is_random_plus_fraction_of_the_gap():
+    ref = reference_scores("es_bench/Hopper-v0")
+    assert threshold_return("es_bench/Hopper-v0", 0.25) == pytest.approx(
+        ref.random + 0.25 * (2500.0 - ref.random)
+    )
+    assert reference_scores("es_bench:es_bench/Hopper-v0") == ref
+
+
+def test_unknown_env_is_a_config_error():
+    with pytest.raises(ConfigError, match="no reference scores for env 'Pong-v5'"):
+        reference_scores("Pong-v5")
+    assert math.isnan(measured_random("Pong-v5")[0])
+
+
+def test_the_script_measures_and_merges(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "scripts" / "measure_random_scores.py"
+    spec = importlib.util.spec_from_file_location("measure_random_scores", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    out = tmp_path / "scores.json"
+    out.write_text(json.dumps({"envs": {"Other-v0": {"mean": 1.0}}}))
+    assert script.main(["--env", "es_bench/Hopper-v0", "--episodes", "2", "--output", str(out)]) == 0
+    data = json.loads(out.read_text())
+    entry = data["envs"]["es_bench/Hopper-v0"]
+    assert entry["episodes"] == 2 and entry["seed"] == 0
+    assert entry["es_bench_version"] == data["es_bench_version"] == es_bench.__version__
+    assert data["envs"]["Other-v0"] == {"mean": 1.0}  # other entries are kept
+    again = script.measure("es_bench/Hopper-v0", 2, 0)
+    assert again["mean"] == entry["mean"]  # reproducible
