@@ -29,11 +29,13 @@ the velocity of the previous episode); gaps are drawn from each sub-env's own
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from es_bench.envs.flappy import constants as C
-from es_bench.envs.flappy.physics import case_index, step_table
+from es_bench.envs.flappy.physics import state_code, step_table
 
 REWARD_SCHEMES = ("paper", "original")
 N_FEATURES = 8
@@ -78,8 +80,7 @@ class FlappyEngine:
         n = self.num_envs
         self.y = np.full(n, C.BIRD_START_Y)
         self.vel = np.zeros(n)
-        self.thrust = np.zeros(n, dtype=bool)
-        self.flapped = np.zeros(n, dtype=bool)
+        self._code = state_code(self.vel, np.zeros(n, bool), np.zeros(n, bool))
         self.pipe_x = np.tile(np.asarray(C.PIPE_INITIAL_X), (n, 1))
         self.pipe_gap_top = np.zeros((n, C.N_PIPES), dtype=np.int64)
         self.alive = np.ones(n, dtype=bool)
@@ -93,9 +94,30 @@ class FlappyEngine:
         self._rows = np.arange(n)
         self._rows3 = self._rows * C.N_PIPES
         self._next_pipe = np.zeros(n, dtype=np.intp)  # index of the next pipe (cyclic order)
+        self._after_next = (np.arange(C.N_PIPES) + 1) % C.N_PIPES
+        self._before = (np.arange(C.N_PIPES) - 1) % C.N_PIPES
         self._table = step_table(self.frame_skip)
+        self._start_code = int(state_code(np.zeros(1), np.zeros(1, bool), np.ones(1, bool))[0])
+        self._pipe_cols = np.arange(C.N_PIPES)[None, :]
         self._frame_index = np.arange(self.frame_skip)[None, :]
         self._frame_offsets = C.PIPE_SPEED * self._frame_index
+
+    @property
+    def thrust(self) -> np.ndarray:
+        """Whether a thrust was applied on the previous frame (PLE's ``thrust_time > 0``)."""
+        return (self._code >> 1) & 1 == 1
+
+    @property
+    def flapped(self) -> np.ndarray:
+        """Whether a flap is armed (PLE's ``flapped``)."""
+        return self._code & 1 == 1
+
+    def set_bird_state(self, y: np.ndarray, vel: np.ndarray, thrust: np.ndarray,
+                       flapped: np.ndarray) -> None:
+        """Set every bird's motion state (used by the planner)."""
+        self.y = np.asarray(y, dtype=np.float64).copy()
+        self.vel = np.asarray(vel, dtype=np.float64).copy()
+        self._code = state_code(self.vel, np.asarray(thrust, bool), np.asarray(flapped, bool))
 
     # ------------------------------------------------------------------ reset
     def reset(
@@ -122,12 +144,10 @@ class FlappyEngine:
             return
         self.y[idx] = C.BIRD_START_Y
         self.vel[idx] = 0.0
-        self.thrust[idx] = False
-        self.flapped[idx] = True  # PLE starts every episode with a flap
+        self._code[idx] = self._start_code  # velocity 0, a flap armed: PLE starts with a flap
         self.pipe_x[idx] = C.PIPE_INITIAL_X
         self._next_pipe[idx] = 0
-        for k in range(C.N_PIPES):
-            self.pipe_gap_top[idx, k] = self._take_gaps(idx)
+        self.pipe_gap_top[idx] = self._take_start_gaps(idx)
         self.alive[idx] = True
         self.score[idx] = 0
         self.frames[idx] = 0
@@ -136,6 +156,20 @@ class FlappyEngine:
         blocks = [rng.integers(C.PIPE_GAP_TOP_MIN, C.PIPE_GAP_TOP_MAX + 1, size=C.GAP_BUFFER)
                   for _ in range(self.gap_blocks)]
         return np.concatenate(blocks)
+
+    def _take_start_gaps(self, idx: np.ndarray) -> np.ndarray:
+        """The 3 gaps of a new episode; a buffer with fewer than 3 left is refilled first."""
+        size = self._gap_buffer.shape[1]
+        short = idx[self._gap_next[idx] + C.N_PIPES > size]
+        for i in short:  # rare
+            rng = self._rngs[i]
+            assert rng is not None
+            self._gap_buffer[i] = self._draw_gaps(rng)
+            self._gap_next[i] = 0
+        cols = self._gap_next[idx, None] + self._pipe_cols
+        gaps = self._gap_buffer[idx[:, None], cols]
+        self._gap_next[idx] += C.N_PIPES
+        return gaps
 
     def _take_gaps(self, idx: np.ndarray) -> np.ndarray:
         exhausted = idx[self._gap_next[idx] >= self._gap_buffer.shape[1]]
@@ -171,7 +205,7 @@ class FlappyEngine:
         fs = self.frame_skip
         n = self.num_envs
         live = self.alive if mask is None else self.alive & mask
-        case = case_index(self.vel, self.thrust, self.flapped, np.asarray(flap, dtype=bool))
+        case = self._code * 2 + np.asarray(flap, dtype=bool)
         table = self._table
         y0 = self.y
         n1 = self._rows3 + self._next_pipe
@@ -182,8 +216,9 @@ class FlappyEngine:
         # Fast screen on whole-step bounds: the lowest and highest y the step's checks see.
         lo = y0 + table.y_min[case]
         hi = y0 + table.y_max[case]
-        touches = (nx0 > C.PIPE_HIT_MIN_X) & (nx0 - span < C.PIPE_HIT_MAX_X)
-        inside = (nx0 - span > C.PIPE_HIT_MIN_X) & (nx0 < C.PIPE_HIT_MAX_X)  # every check in window
+        nx_last = nx0 - span
+        touches = (nx0 > C.PIPE_HIT_MIN_X) & (nx_last < C.PIPE_HIT_MAX_X)
+        inside = (nx_last > C.PIPE_HIT_MIN_X) & (nx0 < C.PIPE_HIT_MAX_X)  # every check in window
         risky = ((hi >= C.GROUND_DEATH_Y) | (lo <= C.CEILING_DEATH_Y) | (touches & ~inside)
                  | (inside & ((lo <= gap) | (hi > gap + C.GAP_SAFE_BOTTOM_OFFSET))))
         risky &= live
@@ -211,21 +246,23 @@ class FlappyEngine:
                 nxd = nx[dies]
                 counted = self._frame_index <= d_frame[:, None]  # frames played, death included
                 pipes[d_idx] = ((nxd >= C.SCORE_MIN_X) & (nxd < C.SCORE_MAX_X) & counted).sum(axis=1)
-        played = np.where(live, death_frame + 1, 0)  # frames played this step
-
-        # bird state after its last played frame
-        if died.any() or not live.all():
-            last = np.maximum(played - 1, 0)
-            moved = played > 0
-            self.y = np.where(moved, y0 + table.dy_after[case, last], y0)
-            self.vel = np.where(moved, table.vel_after[case, last], self.vel)
-            self.thrust = np.where(moved, table.thrust_after[case, last], self.thrust)
-            self.flapped = np.where(moved, table.flapped_after[case, last], self.flapped)
-        else:
-            self.y = y0 + table.dy_end[case]
-            self.vel = table.vel_end[case]
-            self.thrust = table.thrust_end[case]
-            self.flapped = table.flapped_end[case]
+        # bird state after the step, assuming every bird plays all frames ...
+        vel0, code0 = self.vel, self._code
+        self.y = y0 + table.dy_end[case]
+        self.vel = table.vel_end[case]
+        self._code = table.code_end[case]
+        played = np.full(n, fs)
+        # ... then patch the birds that died (stopped at their death frame) or did not play
+        odd = np.flatnonzero(died | ~live)
+        if odd.size:
+            p_odd = np.where(live[odd], death_frame[odd] + 1, 0)
+            played[odd] = p_odd
+            last = np.maximum(p_odd - 1, 0)
+            c_odd = case[odd]
+            moved = p_odd > 0
+            self.y[odd] = np.where(moved, y0[odd] + table.dy_after[c_odd, last], y0[odd])
+            self.vel[odd] = np.where(moved, table.vel_after[c_odd, last], vel0[odd])
+            self._code[odd] = np.where(moved, table.code_after[c_odd, last], code0[odd])
         self._move_pipes(played, n1)
         self.alive = self.alive & ~died
         self.frames += played
@@ -245,7 +282,7 @@ class FlappyEngine:
         behind the next pipe.
         """
         pf = played.astype(np.float64)
-        prev_flat = self._rows3 + (self._next_pipe + C.N_PIPES - 1) % C.N_PIPES
+        prev_flat = self._rows3 + self._before[self._next_pipe]
         flat_x = self.pipe_x.ravel()
         x0 = flat_x[prev_flat]
         # recycled at the first played frame f whose check sees x0 - 4f < -52
@@ -265,7 +302,7 @@ class FlappyEngine:
         self.pipe_x = px
         # the next pipe is the first, in cyclic order, whose right edge is ahead of the bird
         passed = px.ravel()[next_flat] <= C.PIPE_HIT_MIN_X
-        self._next_pipe = np.where(passed, (self._next_pipe + 1) % C.N_PIPES, self._next_pipe)
+        self._next_pipe = np.where(passed, self._after_next[self._next_pipe], self._next_pipe)
 
     # ----------------------------------------------------------- observation
     def game_state(self) -> np.ndarray:
@@ -277,7 +314,7 @@ class FlappyEngine:
         bird's x (PLE's rule); pipes keep their cyclic order, so they are found by index.
         """
         n1 = self._rows3 + self._next_pipe
-        n2 = self._rows3 + (self._next_pipe + 1) % C.N_PIPES
+        n2 = self._rows3 + self._after_next[self._next_pipe]
         px = self.pipe_x.ravel()
         gap = self.pipe_gap_top.ravel()
         out = np.empty((self.num_envs, N_FEATURES), dtype=np.float64)
@@ -290,6 +327,36 @@ class FlappyEngine:
         out[:, 6] = gap[n2]
         out[:, 7] = out[:, 6] + C.PIPE_GAP
         return out
+
+    def observation(self, normalize: bool) -> np.ndarray:
+        """The observations as a C-contiguous float32 ``(num_envs, 8)`` array.
+
+        Equal, bit for bit, to ``normalize_features(game_state()).astype(np.float32)`` (or the
+        raw features): bird y, velocity and gap heights are integers, so their float32 values
+        come from look-up tables computed with that same formula; only the pipe distances are
+        computed each time.
+        """
+        lut = _feature_tables(normalize)
+        n1 = self._rows3 + self._next_pipe
+        n2 = self._rows3 + self._after_next[self._next_pipe]
+        px = self.pipe_x.ravel()
+        gap = self.pipe_gap_top.ravel()
+        g1, g2 = gap[n1], gap[n2]
+        out = np.empty((N_FEATURES, self.num_envs), dtype=np.float32)
+        out[0] = lut.y[self.y.astype(np.intp) + _Y_OFFSET]
+        out[1] = lut.vel[self.vel.astype(np.intp) - _VEL_MIN]
+        d1 = px[n1] - C.BIRD_X
+        d2 = px[n2] - C.BIRD_X
+        if normalize:
+            d1 = (d1 - OBS_CENTRE[2]) / OBS_HALF_RANGE[2]
+            d2 = (d2 - OBS_CENTRE[5]) / OBS_HALF_RANGE[5]
+        out[2] = d1
+        out[3] = lut.top[g1]
+        out[4] = lut.bottom[g1]
+        out[5] = d2
+        out[6] = lut.top[g2]
+        out[7] = lut.bottom[g2]
+        return np.ascontiguousarray(out.T)
 
 
 # Raw feature bounds (used for the observation space and the [-1, 1] scaling).
@@ -313,3 +380,33 @@ def feature_bounds(normalize: bool) -> tuple[np.ndarray, np.ndarray]:
         return (normalize_features(RAW_LOW).astype(np.float32),
                 normalize_features(RAW_HIGH).astype(np.float32))
     return RAW_LOW.astype(np.float32), RAW_HIGH.astype(np.float32)
+
+
+_Y_OFFSET = 128  # bird y is an integer in about [-20, 420]
+_Y_SIZE = 1024
+_VEL_MIN = -8
+
+
+@dataclass(frozen=True)
+class _FeatureTables:
+    y: np.ndarray
+    vel: np.ndarray
+    top: np.ndarray
+    bottom: np.ndarray
+
+
+@lru_cache(maxsize=2)
+def _feature_tables(normalize: bool) -> _FeatureTables:
+    """float32 feature values of every integer y, velocity and gap top (see ``observation``)."""
+    ys = np.arange(_Y_SIZE, dtype=np.float64) - _Y_OFFSET
+    vels = np.arange(_VEL_MIN, int(C.MAX_DROP_SPEED) + 1, dtype=np.float64)
+    tops = np.arange(C.PIPE_GAP_TOP_MAX + 1, dtype=np.float64)
+    raw = np.zeros((N_FEATURES, _Y_SIZE))
+    raw[0] = ys
+    raw[1, : vels.size] = vels
+    raw[3, : tops.size] = tops
+    raw[4, : tops.size] = tops + C.PIPE_GAP
+    table = normalize_features(raw.T).T if normalize else raw
+    table = table.astype(np.float32)
+    return _FeatureTables(y=table[0].copy(), vel=table[1, : vels.size].copy(),
+                          top=table[3, : tops.size].copy(), bottom=table[4, : tops.size].copy())

@@ -52,10 +52,14 @@ def bird_frame(
     return y + vel, vel, thrust, flapped
 
 
+def state_code(vel: np.ndarray, thrust: np.ndarray, flapped: np.ndarray) -> np.ndarray:
+    """Encode a bird's motion state ``(vel, thrust, flapped)`` as one integer (vectorised)."""
+    return ((vel.astype(np.intp) - VEL_MIN) * 2 + thrust) * 2 + flapped
+
+
 def case_index(vel: np.ndarray, thrust: np.ndarray, flapped: np.ndarray, flap: np.ndarray) -> np.ndarray:
-    """Row of :class:`StepTable` for each bird (vectorised)."""
-    vi = vel.astype(np.intp) - VEL_MIN
-    return ((vi * 2 + thrust) * 2 + flapped) * 2 + flap
+    """Row of :class:`StepTable` for each bird: ``state_code * 2 + flap`` (vectorised)."""
+    return state_code(vel, thrust, flapped) * 2 + flap
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,8 @@ class StepTable:
         y_max: ``(152,)``: highest ``dy_start`` of the step.
         dy_end, vel_end, thrust_end, flapped_end: ``(152,)``: the last column of the ``*_after``
             tables, contiguous for the fast path.
+        code_after: ``(152, frame_skip)``: :func:`state_code` after each frame.
+        code_end: ``(152,)``: its last column.
     """
 
     dy_start: np.ndarray
@@ -86,6 +92,8 @@ class StepTable:
     vel_end: np.ndarray
     thrust_end: np.ndarray
     flapped_end: np.ndarray
+    code_after: np.ndarray
+    code_end: np.ndarray
 
 
 @lru_cache(maxsize=8)
@@ -110,9 +118,11 @@ def step_table(frame_skip: int) -> StepTable:
                         vel_after[r, f] = vel
                         thrust_after[r, f] = thrust
                         flapped_after[r, f] = flapped
+    code_after = state_code(vel_after, thrust_after, flapped_after)
     return StepTable(
         dy_start, dy_after, vel_after, thrust_after, flapped_after,
         y_min=dy_start.min(axis=1), y_max=dy_start.max(axis=1),
         dy_end=dy_after[:, -1].copy(), vel_end=vel_after[:, -1].copy(),
         thrust_end=thrust_after[:, -1].copy(), flapped_end=flapped_after[:, -1].copy(),
+        code_after=code_after, code_end=code_after[:, -1].copy(),
     )

@@ -55,6 +55,9 @@ class ScalarFlappyEngine:
         self.thrust = False
         self.flapped = True
         self.pipe_x = list(C.PIPE_INITIAL_X)
+        if self._next + C.N_PIPES > len(self._gaps):  # a new episode needs its 3 gaps in one block
+            self._gaps = self._draw()
+            self._next = 0
         self.pipe_gap_top = [self._take() for _ in range(C.N_PIPES)]
         self.alive = True
         self.score = 0

@@ -17,7 +17,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from es_bench.envs.flappy import constants as C
-from es_bench.envs.flappy.engine import FlappyEngine, feature_bounds, normalize_features
+from es_bench.envs.flappy.engine import FlappyEngine, feature_bounds
 from es_bench.envs.flappy.options import check_max_episode_steps, check_options
 from es_bench.errors import bad_value
 
@@ -82,9 +82,7 @@ class FlappyBirdVectorEnv(VectorEnv):
 
     # ---------------------------------------------------------------- helpers
     def _obs(self) -> np.ndarray:
-        raw = self.engine.game_state()
-        obs = normalize_features(raw) if self.normalize_obs else raw
-        return obs.astype(np.float32)
+        return self.engine.observation(self.normalize_obs)
 
     def _info(self) -> dict[str, Any]:
         mask = np.ones(self.num_envs, dtype=bool)
