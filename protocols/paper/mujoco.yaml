@@ -1,0 +1,56 @@
+# The paper's MuJoCo study on Hopper, the task where it also tried ES-pretrained PPO (appendix
+# "Parameters" > "Mujoco Training Parameters"; figure "ES, PPO, and ES-pretrained PPO in
+# Hopper"). HalfCheetah and Walker2d: protocols/paper/halfcheetah.yaml, walker2d.yaml.
+#
+# Where the paper disagrees with itself, and what we chose:
+# - The paper says PPO with "the default PPO training configurations provided in the Brax
+#   benchmark suite", but the values it lists (replay buffer 2^20, training after 8192
+#   transitions, 64 gradient updates per env step, batch 512, reward scaling 30, discount
+#   0.997, learning rate 6e-4) are Brax's *SAC* configuration for Hopper. They do not apply to
+#   PPO. We run SB3 PPO with its defaults (n_steps 2048, batch 64, 10 epochs, gamma 0.99,
+#   lr 3e-4, GAE 0.95, clip 0.2) and keep from the paper what is PPO-independent: the budget
+#   (6,553,600 env steps), 20 evaluation points, observation normalization, action repeat 1,
+#   and the policy network (4 hidden layers of 32 units). Reward scaling is not applied.
+# - Activation: "non-linear" only; Tanh (SB3 PPO's and ESAlgo's default) for ES and the PPO
+#   actor alike (the paper's code gave PPO's actor a different activation than ES).
+# - ES hyperparameters: not stated; OpenAI-ES (Salimans et al. 2017) MuJoCo values:
+#   sigma 0.02, Adam with learning rate 0.01, population 40 (antithetic), observation
+#   normalization, one episode per candidate.
+# - Environment: Gymnasium's MuJoCo v5 Hopper (the paper used Brax's version).
+# - Pretraining: ES for 2M env steps, charged to the pretrained run, then PPO's full budget;
+#   the ES actor and observation statistics transfer, the critic stays fresh, log_std -1.
+# - Seeds: the paper used one fixed seed (1); 5 here.
+name: paper-mujoco-hopper
+description: The paper's MuJoCo protocol on Hopper, ES vs PPO vs ES->PPO, 6.55M env steps.
+env: {id: es_bench/Hopper-v0}
+seeds: [0, 1, 2, 3, 4]
+budget: {timesteps: 6_553_600}
+eval: {every_steps: 327_680, episodes: 10, deterministic: true}   # 20 evaluation points
+threshold: {fractions: [0.1, 0.25, 0.5]}   # reference: env (optimal = the paper's max, 2500)
+executor: {kind: local, jobs: 2, threads_per_run: 1}
+
+algorithms:
+  es:
+    algo: ESAlgo
+    hyperparams:
+      population_size: 40
+      sigma: 0.02
+      learning_rate: 0.01
+      optimizer: adam
+      backend: serial
+    policy_kwargs: {net_arch: [32, 32, 32, 32], activation_fn: Tanh}
+
+  ppo:
+    algo: PPO
+    vec_normalize: {norm_obs: true, norm_reward: false}
+    policy_kwargs: {net_arch: [32, 32, 32, 32], activation_fn: Tanh}
+
+  es_ppo:
+    label: es->ppo
+    algo: PPO
+    vec_normalize: {norm_obs: true, norm_reward: false}
+    pretrain:
+      from: es
+      timesteps: 2_000_000
+      counts_toward_budget: false
+      transfer: {log_std_init: -1.0, update_obs_stats: true}

@@ -1,0 +1,54 @@
+"""The ``es-bench`` command line: exit codes, one-line errors, subcommands."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from es_bench.cli import main
+
+
+def test_envs_lists_reference_scores(capsys):
+    assert main(["envs"]) == 0
+    out = capsys.readouterr().out
+    assert "FlappyBird-v0" in out and "optimal" in out
+
+
+def test_report_of_missing_dir_is_one_line(tmp_path, capsys):
+    assert main(["report", str(tmp_path / "nope")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("es-bench: error: ") and "no results store" in err and "\n" not in err
+
+
+def test_bad_jobs(tmp_path, capsys):
+    assert main(["run", "x.yaml", "--jobs", "0"]) == 2
+    assert "--jobs: got 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [[], ["frobnicate"], ["run"]])
+def test_usage_errors_exit_2(argv, capsys):
+    assert main(argv) == 2
+    assert "usage: es-bench" in capsys.readouterr().err
+
+
+def test_help_exits_0(capsys):
+    assert main(["--help"]) == 0
+    assert "validate" in capsys.readouterr().out
+
+
+def test_console_script_no_traceback(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nenv: {id: CartPole-v1}\nbudget: {timesteps: -1}\n")
+    res = subprocess.run(
+        [sys.executable, "-m", "es_bench.cli", "validate", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert res.returncode == 2
+    assert "Traceback" not in res.stderr
+    assert res.stderr.count("\n") == 1
+    assert f"{bad}:3: budget.timesteps: must be > 0, got -1" in res.stderr
