@@ -1,0 +1,332 @@
+"""Where candidates are evaluated: in-process (``"serial"``) or in worker processes.
+
+A backend turns an :class:`~es_bench.algos.es_core.Ask` (the generation's noise seeds) into a
+:class:`~es_bench.algos.evaluation.PopulationResult`. The processes backend follows Salimans et
+al.: every worker holds a replica of the ES optimiser, rebuilds its slice of candidates from the
+seeds, evaluates them on its own lanes and sends back returns (plus observation moments of size
+``obs_dim``); the master then broadcasts the full fitness vector and each replica applies the
+same update. Parameters never travel after the initial :meth:`Backend.sync`. Every backend gives
+bit-for-bit the same results for the same seed, because each candidate's rollout depends only
+on its parameters and episode seed.
+
+New backends (e.g. Ray) subclass :class:`Backend` and call :func:`register_backend`.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import traceback
+import weakref
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from es_bench.algos.batched import ForwardSpec, make_forward
+from es_bench.algos.es_core import Ask, OpenAIES
+from es_bench.algos.evaluation import EvalSettings, EvalTask, LockstepEvaluator, PopulationResult
+from es_bench.algos.lanes import EnvRecipe
+from es_bench.errors import EsBenchError, bad_value
+
+
+def available_cores() -> int:
+    """Number of CPU cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - non-Linux
+        return os.cpu_count() or 1
+
+
+@dataclass(frozen=True)
+class WorkerSetup:
+    """Everything a worker needs to build its evaluator (picklable).
+
+    Attributes:
+        recipe: How to build the environment lanes.
+        forward_spec: The policy's batched-forward description.
+        forward_kind: ``"auto"``, ``"numpy"`` or ``"torch"``.
+        device: Torch device for the torch forward.
+        settings: Evaluation settings.
+        population_size: Total number of candidates.
+    """
+
+    recipe: EnvRecipe
+    forward_spec: ForwardSpec
+    forward_kind: str
+    device: str
+    settings: EvalSettings
+    population_size: int
+
+
+def build_evaluator(setup: WorkerSetup, indices: np.ndarray) -> LockstepEvaluator:
+    """Build a lockstep evaluator for the candidates ``indices`` (a contiguous slice)."""
+    lanes = setup.recipe.make_lanes(len(indices) * setup.settings.episodes_per_candidate)
+    forward = make_forward(setup.forward_spec, setup.forward_kind, setup.device)
+    return LockstepEvaluator(lanes, forward, setup.settings, len(indices), int(indices[0]))
+
+
+class Backend(ABC):
+    """Evaluates populations; keeps any optimiser replicas in step with the master.
+
+    Args:
+        es: The master optimiser (serial backends use it directly).
+        n_workers: Requested number of workers (``None``: all cores).
+    """
+
+    name: ClassVar[str] = ""
+    has_replicas: ClassVar[bool] = False
+
+    def __init__(self, es: OpenAIES, n_workers: int | None = None) -> None:
+        self.es = es
+        self.n_workers = 1
+
+    @abstractmethod
+    def sync(self, es: OpenAIES) -> None:
+        """Copy the master's full optimiser state to every replica."""
+
+    @abstractmethod
+    def evaluate(self, ask: Ask, task: EvalTask) -> PopulationResult:
+        """Evaluate every candidate of ``ask`` and return the results in candidate order."""
+
+    def tell(self, ask: Ask, fitness: np.ndarray, learning_rate: float) -> None:  # noqa: B027
+        """Apply the master's update to replicas (no-op for backends without replicas)."""
+
+    def close(self) -> None:  # noqa: B027
+        """Release workers and environments."""
+
+
+class SerialBackend(Backend):
+    """Evaluate the whole population in the calling process with one evaluator.
+
+    Args:
+        es: The master optimiser.
+        evaluator: Any object with ``evaluate(params, task) -> PopulationResult`` and ``close()``.
+    """
+
+    name = "serial"
+
+    def __init__(self, es: OpenAIES, evaluator: Any) -> None:
+        super().__init__(es, 1)
+        self.evaluator = evaluator
+
+    def sync(self, es: OpenAIES) -> None:
+        """Use ``es`` as the master optimiser."""
+        self.es = es
+
+    def evaluate(self, ask: Ask, task: EvalTask) -> PopulationResult:
+        """Build all candidates and evaluate them in one batch."""
+        return self.evaluator.evaluate(self.es.candidates(ask), task)
+
+    def close(self) -> None:
+        """Close the evaluator's environments."""
+        self.evaluator.close()
+
+
+def _worker_main(conn: Any, setup: WorkerSetup, indices: np.ndarray) -> None:
+    """Worker loop: build lanes, then answer ``sync``/``evaluate``/``tell``/``close`` messages."""
+    import es_bench  # noqa: F401  (registers es_bench envs in this process)
+
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+    es: OpenAIES | None = None
+    error: BaseException | None = None  # from a tell/sync, reported by the next evaluate
+    setup_error: BaseException | None = None
+    try:
+        evaluator = build_evaluator(setup, indices)
+    except BaseException as exc:  # reported on every evaluate
+        evaluator, setup_error = None, exc
+    while True:
+        try:
+            cmd, payload = conn.recv()
+        except EOFError:
+            break
+        if cmd == "close":
+            break
+        try:
+            if setup_error is not None:
+                raise setup_error
+            if error is not None:
+                raise error
+            if cmd == "sync":
+                es = OpenAIES.from_state_dict(payload)
+            elif cmd == "tell":
+                ask, fitness, lr = payload
+                es.learning_rate = lr
+                es.tell(ask, fitness)
+            elif cmd == "evaluate":
+                ask, task, fp = payload
+                if es.fingerprint() != fp:
+                    raise EsBenchError(
+                        "ES worker replica diverged from the master (internal error); "
+                        "restart training or use backend='serial'"
+                    )
+                params = es.candidates(ask, indices)
+                conn.send(("ok", evaluator.evaluate(params, task)))
+        except BaseException as exc:
+            error = exc
+            if cmd == "evaluate":
+                conn.send(("error", (exc, traceback.format_exc())))
+                error = None
+    if evaluator is not None:
+        evaluator.close()
+    conn.close()
+
+
+def _shutdown(procs: list[Any], conns: list[Any]) -> None:
+    for conn in conns:
+        try:
+            conn.send(("close", None))
+        except (OSError, ValueError):
+            pass
+    for proc in procs:
+        proc.join(timeout=5)
+        if proc.is_alive():
+            proc.terminate()
+    for conn in conns:
+        conn.close()
+
+
+class ProcessBackend(Backend):
+    """Split the population across local worker processes, each with its own lanes.
+
+    Args:
+        es: The master optimiser.
+        setup: Worker setup (env recipe, forward spec, settings).
+        n_workers: Number of worker processes (``None``: all cores; capped at the population).
+        start_method: Multiprocessing start method. Default: ``"fork"`` for NumPy (MLP)
+            forwards, which starts workers in milliseconds without re-importing the caller's
+            script; ``"forkserver"`` (else ``"spawn"``) when workers run PyTorch, which is not
+            fork-safe once the parent has used it.
+    """
+
+    name = "processes"
+    has_replicas = True
+
+    def __init__(
+        self,
+        es: OpenAIES,
+        setup: WorkerSetup,
+        n_workers: int | None = None,
+        start_method: str | None = None,
+    ) -> None:
+        super().__init__(es, n_workers)
+        if n_workers is None:
+            n_workers = available_cores()
+        if not isinstance(n_workers, int) or n_workers < 1:
+            raise bad_value("n_workers", n_workers, "use an integer >= 1 or None (all cores)")
+        self.n_workers = min(n_workers, setup.population_size)
+        if start_method is None:
+            methods = mp.get_all_start_methods()
+            torch_forward = setup.forward_spec.has_conv or setup.forward_kind == "torch"
+            if "fork" in methods and not torch_forward:
+                start_method = "fork"
+            else:
+                start_method = "forkserver" if "forkserver" in methods else "spawn"
+        ctx = mp.get_context(start_method)
+        if start_method == "forkserver":
+            # Workers fork from a server that has imported the evaluation stack once.
+            ctx.set_forkserver_preload(["es_bench", "es_bench.algos.backends"])
+        self.slices = [
+            s for s in np.array_split(np.arange(setup.population_size), self.n_workers) if s.size
+        ]
+        self._conns = []
+        self._procs = []
+        for indices in self.slices:
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_worker_main, args=(child, setup, indices), daemon=True)
+            proc.start()
+            child.close()
+            self._conns.append(parent)
+            self._procs.append(proc)
+        self._finalizer = weakref.finalize(self, _shutdown, self._procs, self._conns)
+        self.sync(es)
+
+    def sync(self, es: OpenAIES) -> None:
+        """Send the full optimiser state to every worker."""
+        self.es = es
+        state = es.state_dict()
+        for conn in self._conns:
+            conn.send(("sync", state))
+
+    def evaluate(self, ask: Ask, task: EvalTask) -> PopulationResult:
+        """Ask every worker for its slice and join the results in candidate order."""
+        fp = self.es.fingerprint()
+        for conn in self._conns:
+            conn.send(("evaluate", (ask, task, fp)))
+        parts, failure = [], None
+        for conn in self._conns:
+            try:
+                status, value = conn.recv()
+            except (EOFError, OSError) as exc:
+                raise EsBenchError(
+                    "an ES worker process died (see its output above); with the processes "
+                    "backend, run scripts from a file, not from stdin"
+                ) from exc
+            if status == "ok":
+                parts.append(value)
+            elif failure is None:
+                failure = value
+        if failure is not None:
+            exc, tb = failure
+            if isinstance(exc, EsBenchError):
+                raise exc
+            raise EsBenchError(f"an ES worker failed: {exc!r}\n{tb}") from exc
+        return PopulationResult.concatenate(parts)
+
+    def tell(self, ask: Ask, fitness: np.ndarray, learning_rate: float) -> None:
+        """Broadcast the fitness vector; each replica applies the same update."""
+        msg = ("tell", (ask, np.asarray(fitness, dtype=np.float64), float(learning_rate)))
+        for conn in self._conns:
+            conn.send(msg)
+
+    def close(self) -> None:
+        """Stop the workers."""
+        self._finalizer()
+
+
+_BACKENDS: dict[str, type[Backend]] = {"serial": SerialBackend, "processes": ProcessBackend}
+# Backends in optional modules, imported (and so registered) on first use.
+_OPTIONAL_BACKENDS: dict[str, str] = {"ray": "es_bench.algos.ray_backend"}
+#: Backends of optional extras: their module is imported (and registers them) on first use.
+_LAZY_BACKENDS = {"ray": "es_bench.algos.ray_backend"}
+
+
+def register_backend(name: str, cls: type[Backend]) -> None:
+    """Make a backend class available as ``ESAlgo(backend=name)``.
+
+    The class is constructed as ``cls(es, setup, n_workers)`` like :class:`ProcessBackend`.
+    """
+    _BACKENDS[name] = cls
+
+
+def backend_names() -> tuple[str, ...]:
+    """Names accepted by ``ESAlgo(backend=...)`` (besides ``"auto"``)."""
+    return tuple(dict.fromkeys([*_BACKENDS, *_LAZY_BACKENDS]))
+
+
+def backend_class(name: str) -> type[Backend]:
+    """Look up a registered backend class."""
+    if name not in _BACKENDS and name in _LAZY_BACKENDS:
+        __import__(_LAZY_BACKENDS[name])
+    if name not in _BACKENDS:
+        raise bad_value("backend", name, f"use 'auto' or one of {', '.join(_BACKENDS)}")
+    return _BACKENDS[name]
+
+
+__all__ = [
+    "Backend",
+    "ProcessBackend",
+    "SerialBackend",
+    "WorkerSetup",
+    "available_cores",
+    "backend_class",
+    "backend_names",
+    "build_evaluator",
+    "register_backend",
+]

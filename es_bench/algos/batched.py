@@ -1,0 +1,472 @@
+"""One forward pass for a whole population: stacked parameters, batched over candidates.
+
+A policy is described once as a :class:`ForwardSpec` (a picklable list of layer operations with
+their offsets into the flat parameter vector of :mod:`es_bench.algos.policies`). Each
+generation, :meth:`BatchedForward.prepare` slices the ``(P, num_params)`` candidate matrix into
+stacked per-layer weights; then every env step costs one call for all candidates:
+
+* :class:`NumpyForward` (MLPs): ``np.matmul`` over ``(P, E, in) @ (P, in, out)``, a fixed
+  number of NumPy calls per step whatever ``P`` is;
+* :class:`TorchForward` (CNNs, or any net on an accelerator): ``unfold`` + ``baddbmm`` per
+  convolution, ``baddbmm`` per linear layer.
+
+Each candidate's output depends only on its own parameters and observations (batched matmul
+computes candidate by candidate), so splitting a population across workers gives the same
+numbers as evaluating it in one batch.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from es_bench.algos.lanes import is_image_box
+from es_bench.errors import bad_value
+
+# activation class name -> (numpy name, kwargs read from the module)
+_ACTIVATIONS: dict[str, tuple[str, ...]] = {
+    "Tanh": (),
+    "ReLU": (),
+    "LeakyReLU": ("negative_slope",),
+    "ELU": ("alpha",),
+    "Sigmoid": (),
+    "SiLU": (),
+    "Identity": (),
+}
+
+
+@dataclass(frozen=True)
+class Linear:
+    """A fully connected layer: weight ``(out, in)`` at ``weight_offset``, optional bias."""
+
+    weight_offset: int
+    in_features: int
+    out_features: int
+    bias_offset: int | None
+
+
+@dataclass(frozen=True)
+class Conv2d:
+    """A 2-D convolution: weight ``(out, in, k, k)`` at ``weight_offset``, optional bias."""
+
+    weight_offset: int
+    in_channels: int
+    out_channels: int
+    kernel_size: tuple[int, int]
+    stride: tuple[int, int]
+    padding: tuple[int, int]
+    bias_offset: int | None
+
+
+@dataclass(frozen=True)
+class Activation:
+    """An elementwise activation by name (see ``_ACTIVATIONS``) with its parameters."""
+
+    name: str
+    params: tuple[tuple[str, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class Flatten:
+    """Flatten everything after the (candidate, episode) axes."""
+
+
+Op = Linear | Conv2d | Activation | Flatten
+
+
+@dataclass(frozen=True)
+class ForwardSpec:
+    """Picklable description of a policy's forward pass.
+
+    Attributes:
+        ops: Layer operations in order (features extractor, then ``net``).
+        num_params: Length of the flat parameter vector.
+        obs_shape: Shape of one observation as the policy sees it.
+        scale_images: Divide observations by 255 first (SB3 image preprocessing).
+        output_dim: Number of outputs per observation.
+        has_conv: Whether the spec contains a convolution (needs :class:`TorchForward`).
+    """
+
+    ops: tuple[Op, ...]
+    num_params: int
+    obs_shape: tuple[int, ...]
+    scale_images: bool
+    output_dim: int
+
+    @property
+    def has_conv(self) -> bool:
+        """Whether any layer is a convolution."""
+        return any(isinstance(op, Conv2d) for op in self.ops)
+
+
+def _pair(v: Any) -> tuple[int, int]:
+    return (int(v), int(v)) if isinstance(v, int) else (int(v[0]), int(v[1]))
+
+
+def _ops_of(module: Any, offsets: dict[int, int], ops: list[Op]) -> None:
+    """Append the operations of ``module`` (recursing into containers) to ``ops``."""
+    from torch import nn
+
+    if isinstance(module, nn.Linear):
+        ops.append(
+            Linear(
+                offsets[id(module.weight)],
+                module.in_features,
+                module.out_features,
+                None if module.bias is None else offsets[id(module.bias)],
+            )
+        )
+    elif isinstance(module, nn.Conv2d):
+        if module.groups != 1 or _pair(module.dilation) != (1, 1) or isinstance(module.padding, str):
+            raise bad_value("policy", module, "the batched forward supports plain Conv2d only")
+        ops.append(
+            Conv2d(
+                offsets[id(module.weight)],
+                module.in_channels,
+                module.out_channels,
+                _pair(module.kernel_size),
+                _pair(module.stride),
+                _pair(module.padding),
+                None if module.bias is None else offsets[id(module.bias)],
+            )
+        )
+    elif isinstance(module, nn.Flatten):
+        ops.append(Flatten())
+    elif type(module).__name__ in _ACTIVATIONS and type(module).__module__.startswith("torch.nn"):
+        names = _ACTIVATIONS[type(module).__name__]
+        ops.append(Activation(type(module).__name__, tuple((n, float(getattr(module, n))) for n in names)))
+    elif isinstance(module, nn.Sequential) or type(module).__name__ in {
+        "FlattenExtractor",
+        "NatureCNN",
+    }:
+        for child in module.children():
+            _ops_of(child, offsets, ops)
+    else:
+        raise bad_value(
+            "policy",
+            type(module).__name__,
+            "the batched ES forward supports Linear, Conv2d, Flatten, Sequential and "
+            f"{', '.join(_ACTIVATIONS)} modules",
+        )
+
+
+def spec_from_policy(policy: Any) -> ForwardSpec:
+    """Describe an :class:`~es_bench.algos.policies.ESPolicy` as a :class:`ForwardSpec`.
+
+    Args:
+        policy: The policy (``features_extractor`` then ``net``).
+
+    Returns:
+        The spec, with offsets matching ``parameters_to_vector(policy.parameters())``.
+
+    Raises:
+        ConfigError: If the policy uses modules the batched forward cannot express.
+    """
+    offsets: dict[int, int] = {}
+    pos = 0
+    for p in policy.parameters():
+        offsets[id(p)] = pos
+        pos += p.numel()
+    ops: list[Op] = []
+    _ops_of(policy.features_extractor, offsets, ops)
+    _ops_of(policy.net, offsets, ops)
+    space = policy.observation_space
+    scale = bool(policy.normalize_images and is_image_box(space))
+    return ForwardSpec(tuple(ops), pos, tuple(space.shape), scale, int(policy.action_dim))
+
+
+class BatchedForward(ABC):
+    """Forward pass of ``P`` candidates at once (see the module docstring)."""
+
+    def __init__(self, spec: ForwardSpec) -> None:
+        self.spec = spec
+        self.population = 0
+
+    @abstractmethod
+    def prepare(self, params: np.ndarray) -> None:
+        """Load a ``(P, num_params)`` candidate matrix for the following calls."""
+
+    @abstractmethod
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Map observations ``(P, E, *obs_shape)`` to outputs ``(P, E, output_dim)``."""
+
+    def gathered(self, obs: np.ndarray, candidate: np.ndarray) -> np.ndarray:
+        """Map observations ``(N, *obs_shape)`` of lanes owned by ``candidate[N]`` to outputs.
+
+        Used when lanes are reassigned between candidates (SB3 VecEnv evaluation); costs a
+        gather of the candidates' weights.
+        """
+        return self._gathered(obs, np.asarray(candidate, dtype=np.int64))
+
+    @abstractmethod
+    def _gathered(self, obs: np.ndarray, candidate: np.ndarray) -> np.ndarray: ...
+
+    def _check(self, params: np.ndarray) -> np.ndarray:
+        if params.ndim != 2 or params.shape[1] != self.spec.num_params:
+            raise bad_value(
+                "params", f"array of shape {params.shape}", f"use (P, {self.spec.num_params})"
+            )
+        self.population = params.shape[0]
+        return params
+
+
+def _np_activation(name: str, params: dict[str, float], x: np.ndarray) -> None:
+    """Apply an activation to ``x`` in place."""
+    if name == "Tanh":
+        np.tanh(x, out=x)
+    elif name == "ReLU":
+        np.maximum(x, 0, out=x)
+    elif name == "LeakyReLU":
+        np.multiply(x, x.dtype.type(params["negative_slope"]), out=x, where=x < 0)
+    elif name == "ELU":
+        neg = x < 0
+        np.multiply(np.expm1(x), x.dtype.type(params["alpha"]), out=x, where=neg)
+    elif name == "Sigmoid":
+        np.negative(x, out=x)
+        np.exp(x, out=x)
+        x += 1
+        np.reciprocal(x, out=x)
+    elif name == "SiLU":
+        s = 1 / (1 + np.exp(-x))
+        np.multiply(x, s, out=x)
+
+
+class NumpyForward(BatchedForward):
+    """Batched MLP forward in NumPy (float32), with preallocated step buffers."""
+
+    def __init__(self, spec: ForwardSpec) -> None:
+        if spec.has_conv:
+            raise bad_value("policy", "a CNN policy", "use TorchForward for convolutions")
+        super().__init__(spec)
+        self._layers: list[Any] = []
+        self._buffers: dict[tuple[int, ...], list[np.ndarray]] = {}
+        self._full_w: list[np.ndarray] = []
+        self._full_b: list[np.ndarray | None] = []
+
+    def prepare(self, params: np.ndarray) -> None:
+        """Slice the candidate matrix into stacked ``(P, in, out)`` weights and ``(P, 1, out)`` biases."""
+        params = self._check(np.asarray(params, dtype=np.float32))
+        p = params.shape[0]
+        self._layers = []
+        self._full_w, self._full_b = [], []
+        for op in self.spec.ops:
+            if isinstance(op, Linear):
+                n_w = op.in_features * op.out_features
+                w = params[:, op.weight_offset : op.weight_offset + n_w]
+                w = np.ascontiguousarray(w.reshape(p, op.out_features, op.in_features).transpose(0, 2, 1))
+                b = None
+                if op.bias_offset is not None:
+                    b = params[:, op.bias_offset : op.bias_offset + op.out_features]
+                    b = np.ascontiguousarray(b.reshape(p, 1, op.out_features))
+                self._layers.append(("linear", w, b))
+                self._full_w.append(w)
+                self._full_b.append(b)
+            elif isinstance(op, Activation):
+                self._layers.append(("act", op.name, dict(op.params)))
+            # Flatten: the MLP input is flattened once in __call__
+        self._buffers = {}
+
+    def _run(self, x: np.ndarray, weights: list[np.ndarray], biases: list[Any], key: tuple) -> np.ndarray:
+        bufs = self._buffers.get(key)
+        if bufs is None:
+            bufs = []
+            shape = x.shape[:-1]
+            for w in weights:
+                bufs.append(np.empty((*shape, w.shape[-1]), dtype=np.float32))
+            self._buffers[key] = bufs
+        li = 0
+        h = x
+        for layer in self._layers:
+            if layer[0] == "linear":
+                out = bufs[li]
+                np.matmul(h, weights[li], out=out)
+                if biases[li] is not None:
+                    out += biases[li]
+                h = out
+                li += 1
+            else:
+                _np_activation(layer[1], layer[2], h)
+        return h
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Forward ``(P, E, *obs_shape)`` float32 observations; returns ``(P, E, output_dim)``."""
+        p, e = obs.shape[0], obs.shape[1]
+        x = obs.reshape(p, e, -1)
+        if x.dtype != np.float32:
+            x = x.astype(np.float32)
+        if self.spec.scale_images:
+            x = x / np.float32(255.0)
+        return self._run(x, self._full_w, self._full_b, ("pop", p, e))
+
+    def _gathered(self, obs: np.ndarray, candidate: np.ndarray) -> np.ndarray:
+        n = obs.shape[0]
+        x = obs.reshape(n, 1, -1).astype(np.float32, copy=False)
+        if self.spec.scale_images:
+            x = x / np.float32(255.0)
+        w = [wi[candidate] for wi in self._full_w]
+        b = [None if bi is None else bi[candidate] for bi in self._full_b]
+        return self._run(x, w, b, ("gathered", n))[:, 0, :].copy()
+
+
+class TorchForward(BatchedForward):
+    """Batched forward in PyTorch: convolutions as ``unfold`` + ``baddbmm``, linear as ``baddbmm``.
+
+    Args:
+        spec: The forward spec.
+        device: Torch device for the stacked weights and activations.
+    """
+
+    def __init__(self, spec: ForwardSpec, device: Any = "cpu") -> None:
+        import torch as th
+
+        super().__init__(spec)
+        self._th = th
+        self.device = th.device(device)
+        self._layers: list[Any] = []
+
+    def prepare(self, params: np.ndarray) -> None:
+        """Slice the candidate matrix into stacked torch weights on :attr:`device`."""
+        th = self._th
+        params = self._check(np.asarray(params, dtype=np.float32))
+        p = params.shape[0]
+        flat = th.as_tensor(params, device=self.device)
+        self._layers = []
+        for op in self.spec.ops:
+            if isinstance(op, Linear):
+                n_w = op.in_features * op.out_features
+                w = flat[:, op.weight_offset : op.weight_offset + n_w]
+                w = w.reshape(p, op.out_features, op.in_features).transpose(1, 2).contiguous()
+                b = None
+                if op.bias_offset is not None:
+                    b = flat[:, op.bias_offset : op.bias_offset + op.out_features].reshape(p, 1, -1)
+                    b = b.contiguous()
+                self._layers.append(("linear", w, b))
+            elif isinstance(op, Conv2d):
+                kh, kw = op.kernel_size
+                k = op.in_channels * kh * kw
+                w = flat[:, op.weight_offset : op.weight_offset + op.out_channels * k]
+                w = w.reshape(p, op.out_channels, k).contiguous()
+                b = None
+                if op.bias_offset is not None:
+                    b = flat[:, op.bias_offset : op.bias_offset + op.out_channels]
+                    b = b.reshape(p, op.out_channels, 1).contiguous()
+                self._layers.append(("conv", w, b, op))
+            elif isinstance(op, Activation):
+                self._layers.append(("act", op.name, dict(op.params)))
+            else:
+                self._layers.append(("flatten",))
+
+    def _activation(self, name: str, params: dict[str, float], x: Any) -> Any:
+        f = self._th.nn.functional
+        if name == "Tanh":
+            return self._th.tanh(x)
+        if name == "ReLU":
+            return f.relu(x)
+        if name == "LeakyReLU":
+            return f.leaky_relu(x, params["negative_slope"])
+        if name == "ELU":
+            return f.elu(x, params["alpha"])
+        if name == "Sigmoid":
+            return self._th.sigmoid(x)
+        if name == "SiLU":
+            return f.silu(x)
+        return x
+
+    def _forward_tensor(self, x: Any, layers: list[Any]) -> Any:
+        """Forward a ``(P, E, ...)`` float tensor through ``layers``."""
+        th = self._th
+        p, e = x.shape[0], x.shape[1]
+        for layer in layers:
+            kind = layer[0]
+            if kind == "conv":
+                _, w, b, op = layer
+                c, h, wd = x.shape[2], x.shape[3], x.shape[4]
+                cols = th.nn.functional.unfold(
+                    x.reshape(p * e, c, h, wd), op.kernel_size, padding=op.padding, stride=op.stride
+                )
+                k, n_loc = cols.shape[1], cols.shape[2]
+                cols = cols.reshape(p, e, k, n_loc).permute(0, 2, 1, 3).reshape(p, k, e * n_loc)
+                out = th.bmm(w, cols) if b is None else th.baddbmm(b, w, cols)
+                ho = (h + 2 * op.padding[0] - op.kernel_size[0]) // op.stride[0] + 1
+                wo = (wd + 2 * op.padding[1] - op.kernel_size[1]) // op.stride[1] + 1
+                x = out.reshape(p, op.out_channels, e, ho, wo).permute(0, 2, 1, 3, 4)
+            elif kind == "linear":
+                _, w, b = layer
+                x = x.reshape(p, e, -1) if x.dim() != 3 else x
+                x = th.bmm(x, w) if b is None else th.baddbmm(b, x, w)
+            elif kind == "act":
+                x = self._activation(layer[1], layer[2], x)
+            else:
+                x = x.reshape(p, e, -1)
+        return x
+
+    def _to_tensor(self, obs: np.ndarray) -> Any:
+        th = self._th
+        x = th.as_tensor(np.ascontiguousarray(obs), device=self.device).float()
+        if self.spec.scale_images:
+            x = x / 255.0
+        return x
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Forward ``(P, E, *obs_shape)`` observations; returns a ``(P, E, output_dim)`` array."""
+        x = self._to_tensor(obs)
+        if not self.spec.has_conv:
+            x = x.reshape(x.shape[0], x.shape[1], -1)
+        with self._th.no_grad():
+            out = self._forward_tensor(x, self._layers)
+        return out.cpu().numpy()
+
+    def _gathered(self, obs: np.ndarray, candidate: np.ndarray) -> np.ndarray:
+        idx = self._th.as_tensor(candidate, device=self.device)
+        layers = []
+        for layer in self._layers:
+            if layer[0] in ("linear", "conv"):
+                w = layer[1][idx]
+                b = None if layer[2] is None else layer[2][idx]
+                layers.append((layer[0], w, b, *layer[3:]))
+            else:
+                layers.append(layer)
+        x = self._to_tensor(obs)
+        x = x.reshape(x.shape[0], 1, *x.shape[1:])
+        if not self.spec.has_conv:
+            x = x.reshape(x.shape[0], 1, -1)
+        with self._th.no_grad():
+            out = self._forward_tensor(x, layers)
+        return out[:, 0, :].cpu().numpy()
+
+
+def make_forward(spec: ForwardSpec, kind: str = "auto", device: Any = "cpu") -> BatchedForward:
+    """Build the batched forward for a spec.
+
+    Args:
+        spec: The forward spec.
+        kind: ``"numpy"``, ``"torch"`` or ``"auto"`` (NumPy for MLPs on CPU, torch otherwise).
+        device: Torch device (torch forward only).
+
+    Returns:
+        A :class:`BatchedForward`.
+    """
+    if kind not in ("auto", "numpy", "torch"):
+        raise bad_value("forward", kind, "use 'auto', 'numpy' or 'torch'")
+    if kind == "numpy" and spec.has_conv:
+        raise bad_value("forward", kind, "CNN policies need the 'torch' forward")
+    if kind == "auto":
+        kind = "torch" if spec.has_conv or str(device).split(":")[0] not in ("cpu",) else "numpy"
+    return NumpyForward(spec) if kind == "numpy" else TorchForward(spec, device)
+
+
+__all__ = [
+    "Activation",
+    "BatchedForward",
+    "Conv2d",
+    "Flatten",
+    "ForwardSpec",
+    "Linear",
+    "NumpyForward",
+    "TorchForward",
+    "make_forward",
+    "spec_from_policy",
+]

@@ -1,0 +1,520 @@
+"""OpenAI-ES (Salimans et al., 2017) as a NumPy ask/tell optimiser.
+
+This module knows nothing of Gymnasium or Stable-Baselines3: it optimises a flat parameter vector
+``theta`` given the fitness of the candidates it asked for.
+
+One generation::
+
+    es = OpenAIES(theta0, sigma=0.05, learning_rate=0.005, population_size=16, seed=0)
+    ask = es.ask()                      # draws one integer seed per noise vector
+    candidates = es.candidates(ask)     # (population_size, num_params) = theta + sigma * eps
+    fitness = [f(x) for x in candidates]
+    stats = es.tell(ask, fitness)       # rank-shaped gradient step (maximises by default)
+
+Noise vectors are never shipped: ``eps_k = standard_normal(num_params)`` drawn from a fresh
+``PCG64(seed_k)`` generator, so a worker that knows ``theta`` and the seeds rebuilds any
+candidate, and workers exchange only ``(seed, return)`` pairs. With antithetic sampling
+candidate ``2k`` is ``theta + sigma * eps_k`` and candidate ``2k + 1`` is ``theta - sigma * eps_k``.
+
+The update follows the OpenAI ``evolution-strategies-starter`` code: the fitness is shaped
+(centered ranks by default), the ascent direction is
+``g = sum_i w_i eps_i / (population_size * sigma)``, the optimiser minimises
+``-g + weight_decay * theta`` (L2 weight decay as in the original), and Adam uses the
+bias-corrected step size ``lr * sqrt(1 - beta2^t) / (1 - beta1^t)``. SGD keeps a velocity
+``v = momentum * v + (1 - momentum) * grad`` and steps ``-lr * v``.
+
+``state_dict()`` holds everything (theta, optimiser moments, generation counter and the exact
+state of the seed generator), so ``load_state_dict`` continues bit-for-bit.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import zlib
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from es_bench.errors import NonFiniteReturnError, bad_value
+
+FITNESS_SHAPINGS = ("centered_rank", "zscore", "none")
+OPTIMIZERS = ("adam", "sgd")
+_SEED_HIGH = 2**63 - 1
+
+
+def centered_ranks(fitness: np.ndarray) -> np.ndarray:
+    """Map fitness values to centered ranks in ``[-0.5, 0.5]``.
+
+    The smallest value gets ``-0.5`` and the largest ``+0.5``; tied values share their average
+    rank (so two candidates with equal fitness get equal weight, and an all-equal population
+    gives a zero gradient).
+
+    Args:
+        fitness: One-dimensional array of fitness values.
+
+    Returns:
+        A float64 array of the same shape.
+    """
+    x = np.asarray(fitness, dtype=np.float64).ravel()
+    n = x.size
+    if n < 2:
+        return np.zeros(n, dtype=np.float64)
+    order = np.argsort(x, kind="stable")
+    sorted_x = x[order]
+    ranks = np.empty(n, dtype=np.float64)
+    # Average the ranks of runs of equal values.
+    starts = np.flatnonzero(np.r_[True, sorted_x[1:] != sorted_x[:-1]])
+    ends = np.r_[starts[1:], n]
+    avg = (starts + ends - 1) / 2.0
+    ranks[order] = np.repeat(avg, ends - starts)
+    return ranks / (n - 1) - 0.5
+
+
+def zscore(fitness: np.ndarray) -> np.ndarray:
+    """Standardise fitness to zero mean and unit variance (zeros if all values are equal)."""
+    x = np.asarray(fitness, dtype=np.float64).ravel()
+    std = x.std()
+    if std == 0.0:
+        return np.zeros_like(x)
+    return (x - x.mean()) / std
+
+
+def shape_fitness(fitness: np.ndarray, method: str) -> np.ndarray:
+    """Apply a fitness shaping method by name (``"centered_rank"``, ``"zscore"``, ``"none"``)."""
+    if method == "centered_rank":
+        return centered_ranks(fitness)
+    if method == "zscore":
+        return zscore(fitness)
+    if method == "none":
+        return np.asarray(fitness, dtype=np.float64).ravel().copy()
+    raise bad_value("fitness_shaping", method, f"use one of {', '.join(FITNESS_SHAPINGS)}")
+
+
+def noise_from_seed(seed: int, num_params: int, dtype: np.dtype | type = np.float32) -> np.ndarray:
+    """Rebuild the standard normal noise vector of one integer seed.
+
+    Args:
+        seed: Non-negative integer seed (as drawn by :meth:`OpenAIES.ask`).
+        num_params: Length of the vector.
+        dtype: ``np.float32`` or ``np.float64``.
+
+    Returns:
+        ``numpy.random.Generator(PCG64(seed)).standard_normal(num_params, dtype=dtype)``.
+    """
+    return np.random.Generator(np.random.PCG64(int(seed))).standard_normal(num_params, dtype=dtype)
+
+
+def noise_matrix(seeds: np.ndarray, num_params: int, dtype: np.dtype | type = np.float32) -> np.ndarray:
+    """Stack the noise vectors of several seeds into a ``(len(seeds), num_params)`` array."""
+    out = np.empty((len(seeds), num_params), dtype=dtype)
+    for row, seed in enumerate(seeds):
+        out[row] = noise_from_seed(int(seed), num_params, dtype)
+    return out
+
+
+@dataclass(frozen=True)
+class Ask:
+    """The noise seeds of one generation, as returned by :meth:`OpenAIES.ask`.
+
+    Attributes:
+        generation: Index of the generation (0 for the first ask).
+        seeds: int64 array, one seed per noise vector (``population_size // 2`` of them with
+            antithetic sampling, ``population_size`` without).
+        antithetic: Whether candidates come in ``(+eps, -eps)`` pairs.
+        population_size: Number of candidates.
+    """
+
+    generation: int
+    seeds: np.ndarray
+    antithetic: bool
+    population_size: int
+
+    def noise_index(self, candidate: int) -> tuple[int, float]:
+        """Return ``(row of seeds, sign)`` of a candidate's perturbation."""
+        if self.antithetic:
+            return candidate // 2, (1.0 if candidate % 2 == 0 else -1.0)
+        return candidate, 1.0
+
+
+@dataclass(frozen=True)
+class TellStats:
+    """Diagnostics of one update (all plain floats, ready for a logger)."""
+
+    fitness_mean: float
+    fitness_std: float
+    fitness_max: float
+    fitness_min: float
+    grad_norm: float
+    step_norm: float
+    theta_norm: float
+    learning_rate: float
+
+    @property
+    def update_ratio(self) -> float:
+        """``|step| / |theta|`` (0 when theta is zero)."""
+        return self.step_norm / self.theta_norm if self.theta_norm > 0 else 0.0
+
+
+def _check_positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
+    if ok:
+        value = float(value)
+        ok = math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        fix = "use a finite number >= 0" if allow_zero else "use a finite number > 0"
+        raise bad_value(name, value, fix)
+    return value
+
+
+def _check_unit_interval(name: str, value: Any) -> float:
+    if not isinstance(value, (int, float, np.floating)) or not 0.0 <= float(value) < 1.0:
+        raise bad_value(name, value, "use a number in [0, 1)")
+    return float(value)
+
+
+class OpenAIES:
+    """OpenAI-ES with antithetic sampling, fitness shaping, Adam/SGD and L2 weight decay.
+
+    Args:
+        x0: Initial parameter vector (one-dimensional, finite).
+        sigma: Standard deviation of the parameter noise (> 0).
+        learning_rate: Optimiser step size (>= 0); may be changed between generations by
+            assigning :attr:`learning_rate`.
+        population_size: Number of candidates per generation (>= 2; even with antithetic).
+        antithetic: Sample mirrored pairs ``theta +/- sigma * eps``.
+        fitness_shaping: ``"centered_rank"`` (Salimans et al.), ``"zscore"`` or ``"none"``.
+        optimizer: ``"adam"`` or ``"sgd"`` (SGD with momentum).
+        momentum: SGD momentum in ``[0, 1)``.
+        beta1: Adam first-moment decay in ``[0, 1)``.
+        beta2: Adam second-moment decay in ``[0, 1)``.
+        epsilon: Adam denominator constant (> 0).
+        weight_decay: L2 coefficient (>= 0) added to the descent direction.
+        maximize: Maximise the fitness (``True``, the RL case) or minimise it.
+        seed: Seed of the generator that draws the per-generation noise seeds.
+        dtype: Floating dtype of theta, noise and optimiser state (``np.float32`` matches
+            PyTorch parameters exactly).
+
+    Raises:
+        ConfigError: For any invalid hyperparameter, with a one-line message.
+    """
+
+    def __init__(
+        self,
+        x0: np.ndarray,
+        *,
+        sigma: float,
+        learning_rate: float,
+        population_size: int,
+        antithetic: bool = True,
+        fitness_shaping: str = "centered_rank",
+        optimizer: str = "adam",
+        momentum: float = 0.9,
+        beta1: float = 0.9,
+        beta2: float = 0.999,
+        epsilon: float = 1e-8,
+        weight_decay: float = 0.0,
+        maximize: bool = True,
+        seed: int | None = None,
+        dtype: np.dtype | type = np.float32,
+    ) -> None:
+        self.dtype = np.dtype(dtype)
+        if self.dtype not in (np.dtype(np.float32), np.dtype(np.float64)):
+            raise bad_value("dtype", dtype, "use numpy.float32 or numpy.float64")
+        theta = np.array(x0, dtype=self.dtype, copy=True)
+        if theta.ndim != 1 or theta.size == 0:
+            raise bad_value("x0", f"array of shape {theta.shape}", "use a non-empty 1-D vector")
+        if not np.all(np.isfinite(theta)):
+            raise bad_value("x0", "a vector with NaN/inf entries", "use finite initial parameters")
+        self.sigma = _check_positive("sigma", sigma)
+        self.learning_rate = _check_positive("learning_rate", learning_rate, allow_zero=True)
+        if (
+            not isinstance(population_size, (int, np.integer))
+            or isinstance(population_size, bool)
+            or population_size < 2
+        ):
+            raise bad_value("population_size", population_size, "use an integer >= 2")
+        self.population_size = int(population_size)
+        self.antithetic = bool(antithetic)
+        if self.antithetic and self.population_size % 2:
+            raise bad_value(
+                "population_size",
+                population_size,
+                "antithetic sampling needs an even population (or set antithetic=False)",
+            )
+        if fitness_shaping not in FITNESS_SHAPINGS:
+            raise bad_value("fitness_shaping", fitness_shaping, f"use one of {FITNESS_SHAPINGS}")
+        self.fitness_shaping = fitness_shaping
+        if optimizer not in OPTIMIZERS:
+            raise bad_value("optimizer", optimizer, f"use one of {OPTIMIZERS}")
+        self.optimizer = optimizer
+        self.momentum = _check_unit_interval("momentum", momentum)
+        self.beta1 = _check_unit_interval("beta1", beta1)
+        self.beta2 = _check_unit_interval("beta2", beta2)
+        self.epsilon = _check_positive("epsilon", epsilon)
+        self.weight_decay = _check_positive("weight_decay", weight_decay, allow_zero=True)
+        self.maximize = bool(maximize)
+        if seed is not None and (not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise bad_value("seed", seed, "use a non-negative integer or None")
+        self.seed = seed
+
+        self.theta = theta
+        self.generation = 0
+        self.step_count = 0  # optimiser steps taken (Adam's t)
+        self._m = np.zeros_like(theta)  # Adam first moment / SGD velocity
+        self._v = np.zeros_like(theta)  # Adam second moment (unused by SGD)
+        self._rng = np.random.Generator(np.random.PCG64(seed))
+        self._cache: tuple[np.ndarray, np.ndarray] | None = None  # (seeds, noise) of last ask
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def num_params(self) -> int:
+        """Length of the parameter vector."""
+        return int(self.theta.size)
+
+    @property
+    def num_noise(self) -> int:
+        """Number of noise vectors per generation."""
+        return self.population_size // 2 if self.antithetic else self.population_size
+
+    # ------------------------------------------------------------------ ask / tell
+    def ask(self) -> Ask:
+        """Draw the noise seeds of the next generation.
+
+        Returns:
+            An :class:`Ask` to pass to :meth:`candidates` and :meth:`tell`.
+        """
+        seeds = self._rng.integers(0, _SEED_HIGH, size=self.num_noise, dtype=np.int64)
+        self._cache = None
+        return Ask(self.generation, seeds, self.antithetic, self.population_size)
+
+    def noise(self, ask: Ask) -> np.ndarray:
+        """Return the ``(num_noise, num_params)`` noise matrix of ``ask`` (cached per ask)."""
+        if self._cache is not None and np.array_equal(self._cache[0], ask.seeds):
+            return self._cache[1]
+        eps = noise_matrix(ask.seeds, self.num_params, self.dtype)
+        self._cache = (ask.seeds.copy(), eps)
+        return eps
+
+    def candidates(self, ask: Ask, indices: np.ndarray | range | None = None) -> np.ndarray:
+        """Build candidate parameter vectors ``theta + sign * sigma * eps``.
+
+        Args:
+            ask: The generation's seeds.
+            indices: Candidate indices to build (default: all, in order). A worker builds only
+                its slice; the values are identical to the full build.
+
+        Returns:
+            Array of shape ``(len(indices), num_params)`` and dtype :attr:`dtype`.
+        """
+        if indices is None:
+            self.noise(ask)  # the full population: build (and cache) every noise vector once
+            indices = np.arange(ask.population_size)
+        idx = np.asarray(indices, dtype=np.int64)
+        if idx.size and (idx.min() < 0 or idx.max() >= ask.population_size):
+            raise bad_value("indices", idx.tolist(), f"use indices in [0, {ask.population_size})")
+        sigma = self.dtype.type(self.sigma)
+        if ask.antithetic:
+            rows = idx // 2
+            signs = np.where(idx % 2 == 0, 1, -1).astype(self.dtype)
+        else:
+            rows = idx
+            signs = np.ones(idx.size, dtype=self.dtype)
+        if self._cache is not None and np.array_equal(self._cache[0], ask.seeds):
+            eps = self._cache[1][rows]
+        else:
+            unique, inverse = np.unique(rows, return_inverse=True)
+            eps = noise_matrix(ask.seeds[unique], self.num_params, self.dtype)[inverse]
+        return self.theta[None, :] + (signs * sigma)[:, None] * eps
+
+    def tell(self, ask: Ask, fitness: np.ndarray) -> TellStats:
+        """Update theta from the fitness of the candidates of ``ask``.
+
+        Args:
+            ask: The :class:`Ask` the fitness belongs to.
+            fitness: One value per candidate, in candidate order (higher is better when
+                :attr:`maximize`).
+
+        Returns:
+            Diagnostics of the update.
+
+        Raises:
+            ConfigError: If ``fitness`` has the wrong length.
+            NonFiniteReturnError: If a fitness value is NaN or infinite (theta is unchanged).
+        """
+        f = np.asarray(fitness, dtype=np.float64).ravel()
+        if f.size != ask.population_size:
+            raise bad_value(
+                "fitness", f"{f.size} values", f"give one value per candidate ({ask.population_size})"
+            )
+        bad = np.flatnonzero(~np.isfinite(f))
+        if bad.size:
+            raise NonFiniteReturnError(
+                f"fitness of candidate {int(bad[0])} (generation {ask.generation}) is {f[bad[0]]}; "
+                "ES refuses to update on NaN/inf returns: check the environment's rewards"
+            )
+        signed = f if self.maximize else -f
+        weights = shape_fitness(signed, self.fitness_shaping)
+        if ask.antithetic:
+            weights = weights[0::2] - weights[1::2]
+        eps = self.noise(ask)
+        grad = (weights.astype(self.dtype) @ eps) / self.dtype.type(
+            ask.population_size * self.sigma
+        )
+        descent = -grad
+        if self.weight_decay:
+            descent = descent + self.dtype.type(self.weight_decay) * self.theta
+        step = self._optimizer_step(descent)
+        self.theta = self.theta + step
+        self.generation = ask.generation + 1
+        return TellStats(
+            fitness_mean=float(f.mean()),
+            fitness_std=float(f.std()),
+            fitness_max=float(f.max()),
+            fitness_min=float(f.min()),
+            grad_norm=float(np.linalg.norm(grad)),
+            step_norm=float(np.linalg.norm(step)),
+            theta_norm=float(np.linalg.norm(self.theta)),
+            learning_rate=float(self.learning_rate),
+        )
+
+    def _optimizer_step(self, grad: np.ndarray) -> np.ndarray:
+        """Return the parameter change for a descent direction ``grad`` (updates moments)."""
+        self.step_count += 1
+        t = self.step_count
+        dt = self.dtype.type
+        if self.optimizer == "adam":
+            self._m = dt(self.beta1) * self._m + dt(1.0 - self.beta1) * grad
+            self._v = dt(self.beta2) * self._v + dt(1.0 - self.beta2) * (grad * grad)
+            a = self.learning_rate * math.sqrt(1.0 - self.beta2**t) / (1.0 - self.beta1**t)
+            return -dt(a) * self._m / (np.sqrt(self._v) + dt(self.epsilon))
+        self._m = dt(self.momentum) * self._m + dt(1.0 - self.momentum) * grad
+        return -dt(self.learning_rate) * self._m
+
+    # ------------------------------------------------------------------ state
+    def fingerprint(self) -> int:
+        """CRC32 of theta, optimiser moments and counters (not the seed generator).
+
+        Two optimisers that applied the same updates have the same fingerprint; worker replicas
+        use it to check they are in step with the master.
+        """
+        crc = zlib.crc32(np.ascontiguousarray(self.theta).data)
+        crc = zlib.crc32(np.ascontiguousarray(self._m).data, crc)
+        crc = zlib.crc32(np.ascontiguousarray(self._v).data, crc)
+        return zlib.crc32(f"{self.step_count}/{self.generation}".encode(), crc)
+
+    def set_theta(self, theta: np.ndarray) -> None:
+        """Replace the parameter vector (optimiser moments are kept)."""
+        new = np.array(theta, dtype=self.dtype, copy=True).ravel()
+        if new.size != self.num_params:
+            raise bad_value(
+                "theta", f"vector of length {new.size}", f"use length {self.num_params}"
+            )
+        self.theta = new
+        self._cache = None
+
+    def state_dict(self) -> dict[str, Any]:
+        """Return a deep copy of everything needed to continue bit-for-bit.
+
+        Returns:
+            A dict of plain Python / NumPy values (picklable), including the configuration,
+            theta, optimiser moments, counters and the seed generator's exact state.
+        """
+        return {
+            "config": self.config(),
+            "theta": self.theta.copy(),
+            "m": self._m.copy(),
+            "v": self._v.copy(),
+            "generation": self.generation,
+            "step_count": self.step_count,
+            "rng_state": copy.deepcopy(self._rng.bit_generator.state),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a :meth:`state_dict` (configuration, parameters, moments, RNG state).
+
+        Raises:
+            ConfigError: If the state is incomplete or its vectors have the wrong length.
+        """
+        missing = {"config", "theta", "m", "v", "generation", "step_count", "rng_state"} - set(state)
+        if missing:
+            raise bad_value("state", f"dict missing {sorted(missing)}", "pass OpenAIES.state_dict()")
+        cfg = dict(state["config"])
+        if cfg.get("num_params") != self.num_params:
+            raise bad_value(
+                "state",
+                f"state for {cfg.get('num_params')} parameters",
+                f"this optimiser has {self.num_params} parameters",
+            )
+        for key in ("sigma", "learning_rate", "population_size", "antithetic", "fitness_shaping",
+                    "optimizer", "momentum", "beta1", "beta2", "epsilon", "weight_decay",
+                    "maximize", "seed"):  # fmt: skip
+            setattr(self, key, cfg[key])
+        self.dtype = np.dtype(cfg["dtype"])
+        self.theta = np.array(state["theta"], dtype=self.dtype, copy=True)
+        self._m = np.array(state["m"], dtype=self.dtype, copy=True)
+        self._v = np.array(state["v"], dtype=self.dtype, copy=True)
+        self.generation = int(state["generation"])
+        self.step_count = int(state["step_count"])
+        self._rng = np.random.Generator(np.random.PCG64())
+        self._rng.bit_generator.state = copy.deepcopy(state["rng_state"])
+        self._cache = None
+
+    def config(self) -> dict[str, Any]:
+        """Return the hyperparameters as a dict (the ``config`` entry of :meth:`state_dict`)."""
+        return {
+            "num_params": self.num_params,
+            "sigma": self.sigma,
+            "learning_rate": self.learning_rate,
+            "population_size": self.population_size,
+            "antithetic": self.antithetic,
+            "fitness_shaping": self.fitness_shaping,
+            "optimizer": self.optimizer,
+            "momentum": self.momentum,
+            "beta1": self.beta1,
+            "beta2": self.beta2,
+            "epsilon": self.epsilon,
+            "weight_decay": self.weight_decay,
+            "maximize": self.maximize,
+            "seed": self.seed,
+            "dtype": self.dtype.str,
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> OpenAIES:
+        """Build an optimiser from a :meth:`state_dict` (used by worker replicas)."""
+        cfg = dict(state["config"])
+        es = cls(
+            np.asarray(state["theta"]),
+            sigma=cfg["sigma"],
+            learning_rate=cfg["learning_rate"],
+            population_size=cfg["population_size"],
+            antithetic=cfg["antithetic"],
+            fitness_shaping=cfg["fitness_shaping"],
+            optimizer=cfg["optimizer"],
+            momentum=cfg["momentum"],
+            beta1=cfg["beta1"],
+            beta2=cfg["beta2"],
+            epsilon=cfg["epsilon"],
+            weight_decay=cfg["weight_decay"],
+            maximize=cfg["maximize"],
+            seed=cfg["seed"],
+            dtype=np.dtype(cfg["dtype"]),
+        )
+        es.load_state_dict(state)
+        return es
+
+
+__all__ = [
+    "FITNESS_SHAPINGS",
+    "OPTIMIZERS",
+    "Ask",
+    "OpenAIES",
+    "TellStats",
+    "centered_ranks",
+    "noise_from_seed",
+    "noise_matrix",
+    "shape_fitness",
+    "zscore",
+]

@@ -1,0 +1,119 @@
+import numpy as np
+import pytest
+
+from es_bench.algos import ESAlgo
+from es_bench.algos.backends import Backend, backend_names, register_backend
+from es_bench.errors import ConfigError, NonFiniteReturnError
+
+
+def train(env_id: str, backend: str, generations_per_call: int = 3, calls: int = 2, **kw) -> ESAlgo:
+    model = ESAlgo("MlpPolicy", env_id, population_size=8, sigma=0.1, learning_rate=0.05, seed=5,
+                   backend=backend, n_workers=2, episodes_per_candidate=2, **kw)
+    for _ in range(calls):
+        stop = model._n_updates + generations_per_call
+        model.learn(10**9, callback=lambda _l, _g, stop=stop: model._n_updates < stop,
+                    reset_num_timesteps=False)
+    return model
+
+
+def snapshot(model: ESAlgo) -> tuple:
+    return (model.get_flat_params(), model.num_timesteps, model.obs_rms.mean.copy(),
+            model.obs_rms.var.copy(), model.es.fingerprint())
+
+
+def assert_same(a: tuple, b: tuple) -> None:
+    np.testing.assert_array_equal(a[0], b[0])
+    assert a[1] == b[1]
+    np.testing.assert_array_equal(a[2], b[2])
+    np.testing.assert_array_equal(a[3], b[3])
+    assert a[4] == b[4]
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "FlappyBird-v0", "Pendulum-v1"])
+def test_serial_and_processes_agree_bit_for_bit(env_id):
+    serial = train(env_id, "serial")
+    procs = train(env_id, "processes")
+    try:
+        assert procs._backend.n_workers == 2
+        assert_same(snapshot(serial), snapshot(procs))
+    finally:
+        procs.close()
+
+
+def test_replicas_resync_after_parameters_change_outside_learn():
+    models = [train("CartPole-v1", b, calls=1) for b in ("serial", "processes")]
+    for m in models:
+        m.set_flat_params(m.get_flat_params() * 0.5)
+        stop = m._n_updates + 2
+        m.learn(10**9, callback=lambda _l, _g, m=m, stop=stop: m._n_updates < stop,
+                reset_num_timesteps=False)
+    try:
+        assert_same(snapshot(models[0]), snapshot(models[1]))
+    finally:
+        models[1].close()
+
+
+def test_worker_errors_reach_the_caller_with_their_type():
+    model = ESAlgo("MlpPolicy", "es_bench_test/NaNReward-v0", population_size=4, sigma=5.0,
+                   seed=0, backend="processes", n_workers=2)
+    try:
+        with pytest.raises(NonFiniteReturnError, match="returned nan"):
+            model.learn(10_000)
+    finally:
+        model.close()
+
+
+def test_processes_backend_needs_a_rebuildable_env():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    model = ESAlgo("MlpPolicy", make_vec_env("CartPole-v1", n_envs=2), backend="processes")
+    with pytest.raises(ConfigError, match="can only be evaluated in-process"):
+        model.learn(1000)
+
+
+def test_auto_backend_choice():
+    assert ESAlgo("MlpPolicy", "FlappyBird-v0").resolved_backend() == "serial"
+    assert ESAlgo("MlpPolicy", "CartPole-v1", n_workers=2).resolved_backend() == "processes"
+    assert ESAlgo("MlpPolicy", "CartPole-v1", n_workers=1).resolved_backend() == "serial"
+
+
+def test_backends_are_pluggable():
+    class CountingSerial(Backend):
+        name = "counting"
+        calls = 0
+
+        def __init__(self, es, setup, n_workers=None):
+            from es_bench.algos.backends import SerialBackend, build_evaluator
+
+            super().__init__(es, n_workers)
+            self.inner = SerialBackend(es, build_evaluator(setup, np.arange(setup.population_size)))
+
+        def sync(self, es):
+            self.inner.sync(es)
+
+        def evaluate(self, ask, task):
+            CountingSerial.calls += 1
+            return self.inner.evaluate(ask, task)
+
+    register_backend("counting", CountingSerial)
+    assert "counting" in backend_names()
+    model = ESAlgo("MlpPolicy", "CartPole-v1", population_size=4, seed=1, backend="counting")
+    model.learn(500)
+    assert CountingSerial.calls == model._n_updates >= 1
+    reference = ESAlgo("MlpPolicy", "CartPole-v1", population_size=4, seed=1, backend="serial")
+    reference.learn(500)
+    np.testing.assert_array_equal(model.get_flat_params(), reference.get_flat_params())
+
+
+def test_cnn_policy_serial_and_processes_agree_bit_for_bit():
+    kw = dict(population_size=4, seed=0, episodes_per_candidate=2,
+              policy_kwargs={"features_extractor_kwargs": {"features_dim": 16}})
+    serial = ESAlgo("CnnPolicy", "es_bench_test/TinyImage-v0", backend="serial", **kw)
+    procs = ESAlgo("CnnPolicy", "es_bench_test/TinyImage-v0", backend="processes", n_workers=2, **kw)
+    try:
+        for m in (serial, procs):
+            m.learn(10**9, callback=lambda _l, _g, m=m: m._n_updates < 3)
+        np.testing.assert_array_equal(serial.get_flat_params(), procs.get_flat_params())
+        assert serial.num_timesteps == procs.num_timesteps
+    finally:
+        procs.close()

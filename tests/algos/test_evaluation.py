@@ -1,0 +1,206 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+from es_bench.algos.batched import make_forward, spec_from_policy
+from es_bench.algos.evaluation import (
+    EvalSettings,
+    EvalTask,
+    LockstepEvaluator,
+    ObsMoments,
+    ObsNormalizer,
+    PopulationResult,
+    VecEnvEvaluator,
+)
+from es_bench.algos.lanes import SyncLanes, recipe_for
+from es_bench.algos.policies import MlpPolicy
+from es_bench.errors import NonFiniteReturnError
+
+
+def make_population(env_id: str, p: int, seed: int = 0, scale: float = 0.5, **policy_kwargs):
+    env = gym.make(env_id)
+    pol = MlpPolicy(env.observation_space, env.action_space, **policy_kwargs)
+    theta = pol.get_flat_params()
+    rng = np.random.default_rng(seed)
+    params = theta[None] + scale * rng.standard_normal((p, theta.size)).astype(np.float32)
+    return pol, params
+
+
+def evaluator(env_id: str, pol, p: int, settings: EvalSettings, mode: str = "auto", offset: int = 0):
+    recipe = recipe_for(env_id, mode)
+    lanes = recipe.make_lanes(p * settings.episodes_per_candidate)
+    return LockstepEvaluator(lanes, make_forward(spec_from_policy(pol)), settings, p, offset)
+
+
+def rollout(pol, params, env_id: str, seed: int, cap: int | None = None) -> tuple[float, int]:
+    """Play one episode of one candidate with the torch policy."""
+    pol.set_flat_params(params)
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=seed)
+    total, n = 0.0, 0
+    while True:
+        action, _ = pol.predict(obs)
+        obs, r, term, trunc, _ = env.step(action)
+        total += r
+        n += 1
+        if term or trunc or (cap is not None and n >= cap):
+            return total, n
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "FlappyBird-v0"])
+def test_lockstep_returns_equal_single_env_rollouts(env_id):
+    pol, params = make_population(env_id, 4)
+    ev = evaluator(env_id, pol, 4, EvalSettings(episodes_per_candidate=2))
+    seeds = np.array([11, 12])
+    res = ev.evaluate(params, EvalTask(seeds))
+    assert res.returns.shape == res.lengths.shape == (4, 2)
+    for c in range(4):
+        for e in range(2):
+            ret, n = rollout(pol, params[c], env_id, int(seeds[e]))
+            assert res.lengths[c, e] == n
+            assert res.returns[c, e] == pytest.approx(ret, abs=1e-9)
+    assert res.env_steps == int(res.lengths.sum())
+    np.testing.assert_array_equal(res.fitness, res.returns.mean(axis=1))
+
+
+def test_native_vector_env_is_used_for_flappy_and_sync_for_cartpole():
+    assert recipe_for("FlappyBird-v0").vectorization_mode == "vector_entry_point"
+    # CartPole's native vector env shares one generator and rejects per-env seeds
+    assert recipe_for("CartPole-v1").vectorization_mode == "sync"
+    assert recipe_for(gym.make("CartPole-v1")).spec.id == "CartPole-v1"
+    assert recipe_for("CartPole-v1", "async").vectorization_mode == "async"
+
+
+def test_env_steps_are_counted_exactly(step_counter):
+    pol, params = make_population("es_bench_test/CountingCartPole-v0", 6)
+    ev = evaluator("es_bench_test/CountingCartPole-v0", pol, 6, EvalSettings(episodes_per_candidate=3))
+    res = ev.evaluate(params, EvalTask(np.array([1, 2, 3])))
+    assert step_counter.steps == res.env_steps > 0
+    assert res.idle_steps == 0  # sync lanes only step running episodes
+
+
+def test_idle_lanes_of_a_vector_env_are_reported_not_counted():
+    pol, params = make_population("FlappyBird-v0", 4)
+    ev = evaluator("FlappyBird-v0", pol, 4, EvalSettings())
+    res = ev.evaluate(params, EvalTask(np.array([5])))
+    longest = int(res.lengths.max())
+    assert res.env_steps + res.idle_steps == 4 * longest
+
+
+def test_max_episode_steps_truncates():
+    pol, params = make_population("CartPole-v1", 4, scale=0.0)
+    with th.no_grad():
+        params[:] = 0.0  # constant action: episodes still last > 5 steps
+    ev = evaluator("CartPole-v1", pol, 4, EvalSettings(max_episode_steps=5))
+    res = ev.evaluate(params, EvalTask(np.array([0])))
+    assert res.lengths.max() == 5
+
+
+def test_common_random_numbers_same_candidate_same_episode():
+    pol, params = make_population("FlappyBird-v0", 4)
+    params[1] = params[0]
+    ev = evaluator("FlappyBird-v0", pol, 4, EvalSettings(episodes_per_candidate=3))
+    res = ev.evaluate(params, EvalTask(np.array([7, 8, 9])))
+    np.testing.assert_array_equal(res.returns[0], res.returns[1])
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "FlappyBird-v0"])
+def test_slices_give_identical_results_to_the_full_population(env_id):
+    pol, params = make_population(env_id, 6, seed=4)
+    settings = EvalSettings(episodes_per_candidate=2, normalize_obs=True, collect_obs_stats=True)
+    obs_dim = gym.make(env_id).observation_space.shape
+    task = EvalTask(np.array([3, 4]), np.full(obs_dim, 0.1), np.full(obs_dim, 2.0))
+    full = evaluator(env_id, pol, 6, settings).evaluate(params, task)
+    parts = [
+        evaluator(env_id, pol, 3, settings, offset=0).evaluate(params[:3], task),
+        evaluator(env_id, pol, 3, settings, offset=3).evaluate(params[3:], task),
+    ]
+    joined = PopulationResult.concatenate(parts)
+    np.testing.assert_array_equal(full.returns, joined.returns)
+    np.testing.assert_array_equal(full.lengths, joined.lengths)
+    np.testing.assert_array_equal(full.obs_sum, joined.obs_sum)
+    np.testing.assert_array_equal(full.obs_sumsq, joined.obs_sumsq)
+    for a, b in zip(full.obs_moments(), joined.obs_moments(), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_obs_moments_match_direct_computation():
+    rng = np.random.default_rng(0)
+    t, n = 600, 5  # more than one chunk
+    obs = rng.standard_normal((t, n, 3))
+    lengths = np.array([600, 1, 250, 257, 0])
+    mom = ObsMoments(n, (3,), chunk=256)
+    for k in range(t):
+        mom.push(obs[k], k < lengths)
+    mom.flush()
+    for lane in range(n):
+        x = obs[: lengths[lane], lane]
+        np.testing.assert_allclose(mom.sum[lane], x.sum(0), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(mom.sumsq[lane], (x * x).sum(0), rtol=1e-12, atol=1e-12)
+
+
+def test_population_moments_update_running_mean_std_like_direct_update():
+    pol, params = make_population("CartPole-v1", 4)
+    settings = EvalSettings(normalize_obs=True, collect_obs_stats=True)
+    res = evaluator("CartPole-v1", pol, 4, settings).evaluate(
+        params, EvalTask(np.array([0]), np.zeros(4), np.ones(4))
+    )
+    mean, var, count = res.obs_moments()
+    assert count == res.env_steps
+    rms = RunningMeanStd(shape=(4,))
+    rms.update_from_moments(mean, var, count)
+    assert rms.count == pytest.approx(count + 1e-4)
+    assert np.all(var > 0)
+
+
+def test_obs_normalizer_is_vecnormalize_formula():
+    rng = np.random.default_rng(1)
+    mean, var = rng.standard_normal(4), rng.uniform(0.01, 3, 4)
+    obs = rng.standard_normal((9, 4)) * 100
+    got = ObsNormalizer(mean, var, 1e-8, 10.0)(obs)
+    want = np.clip((obs - mean) / np.sqrt(var + 1e-8), -10, 10).astype(np.float32)
+    np.testing.assert_array_equal(got, want)
+
+
+def test_nan_return_raises_and_names_the_candidate():
+    pol, params = make_population("es_bench_test/NaNReward-v0", 4, scale=2.0)
+    # candidate 2 always flaps (action 1), the others never do
+    params[:] = 0.0
+    last_bias = pol.num_params - 1
+    params[2, last_bias] = 5.0
+    lanes = SyncLanes([gym.make("es_bench_test/NaNReward-v0") for _ in range(4)])
+    ev = LockstepEvaluator(lanes, make_forward(spec_from_policy(pol)), EvalSettings(), 4, candidate_offset=8)
+    with pytest.raises(NonFiniteReturnError, match="candidate 10 returned nan in episode 0"):
+        ev.evaluate(params, EvalTask(np.array([0])))
+
+
+def test_vecenv_evaluator_runs_all_episodes_reproducibly():
+    pol, params = make_population("CartPole-v1", 6)
+    settings = EvalSettings(episodes_per_candidate=2, normalize_obs=True, collect_obs_stats=True)
+    venv = make_vec_env("CartPole-v1", n_envs=4, seed=0)
+    ev = VecEnvEvaluator(venv, make_forward(spec_from_policy(pol)), settings, 6)
+    task = EvalTask(np.array([5, 6]), np.zeros(4), np.ones(4))
+    a = ev.evaluate(params, task)
+    b = ev.evaluate(params, task)
+    assert a.returns.shape == (6, 2)
+    np.testing.assert_array_equal(a.returns, b.returns)
+    np.testing.assert_array_equal(a.returns, a.lengths)  # CartPole: +1 per step
+    assert a.obs_moments()[2] == a.env_steps
+
+
+def test_sync_and_async_lanes_agree():
+    pol, params = make_population("CartPole-v1", 3)
+    settings = EvalSettings(episodes_per_candidate=2)
+    task = EvalTask(np.array([21, 22]))
+    sync = evaluator("CartPole-v1", pol, 3, settings, mode="sync")
+    asyn = evaluator("CartPole-v1", pol, 3, settings, mode="async")
+    try:
+        a, b = sync.evaluate(params, task), asyn.evaluate(params, task)
+    finally:
+        asyn.close()
+    np.testing.assert_array_equal(a.returns, b.returns)
+    np.testing.assert_array_equal(a.lengths, b.lengths)
+    assert b.idle_steps == 6 * int(b.lengths.max()) - b.env_steps
