@@ -37,6 +37,11 @@ def _parser() -> argparse.ArgumentParser:
 
     report = sub.add_parser("report", help="summary, plots and markdown report of a run directory")
     report.add_argument("run_dir", metavar="RUN_DIR", help="an `es-bench run` output directory")
+
+    board = sub.add_parser("leaderboard", help="per-env leaderboard tables and plots from run directories")
+    board.add_argument("run_dirs", metavar="RUN_DIR", nargs="+", help="`es-bench run` output directories")
+    board.add_argument("--out", metavar="DIR", default="leaderboards",
+                       help="output folder (default: leaderboards)")
     return parser
 
 
@@ -66,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
             return commands.cmd_validate(args.protocol)
         if args.command == "envs":
             return commands.cmd_envs()
+        if args.command == "leaderboard":
+            return commands.cmd_leaderboard(args.run_dirs, args.out)
         return commands.cmd_report(args.run_dir)
     except EsBenchError as exc:
         print(f"es-bench: error: {exc}", file=sys.stderr)

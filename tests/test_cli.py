@@ -52,3 +52,12 @@ def test_console_script_no_traceback(tmp_path):
     assert "Traceback" not in res.stderr
     assert res.stderr.count("\n") == 1
     assert f"{bad}:3: budget.timesteps: must be > 0, got -1" in res.stderr
+
+
+def test_leaderboard_command_on_a_missing_run_dir_is_one_line_exit_2(tmp_path, capsys):
+    from es_bench.cli import main
+
+    code = main(["leaderboard", str(tmp_path / "nope"), "--out", str(tmp_path / "lb")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("es-bench: error:") and len(err.strip().splitlines()) == 1

@@ -110,3 +110,13 @@ def cmd_report(run_dir: str, out: TextIO | None = None) -> int:
     with Store(run_dir) as store:
         print(summary_table(store), file=out)
     return 0 if _write_report(Path(run_dir), out) else 1
+
+
+def cmd_leaderboard(run_dirs: list[str], out_dir: str, out: TextIO | None = None) -> int:
+    """``es-bench leaderboard``: per-env markdown tables and plots from run directories."""
+    from es_bench.protocols.leaderboard import write_leaderboards
+
+    out = out or sys.stdout
+    for path in write_leaderboards([Path(d) for d in run_dirs], Path(out_dir)):
+        print(f"wrote {path}", file=out)
+    return 0
