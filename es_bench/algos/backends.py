@@ -60,6 +60,13 @@ class WorkerSetup:
     population_size: int
 
 
+def needs_torch(setup: WorkerSetup) -> bool:
+    """Whether workers of ``setup`` run the PyTorch forward (CNNs, ``"torch"``, non-CPU devices)."""
+    kind = setup.forward_kind
+    on_cpu = setup.device.split(":")[0] == "cpu"
+    return setup.forward_spec.has_conv or kind == "torch" or (kind == "auto" and not on_cpu)
+
+
 def build_evaluator(setup: WorkerSetup, indices: np.ndarray) -> LockstepEvaluator:
     """Build a lockstep evaluator for the candidates ``indices`` (a contiguous slice)."""
     lanes = setup.recipe.make_lanes(len(indices) * setup.settings.episodes_per_candidate)
@@ -128,12 +135,10 @@ def _worker_main(conn: Any, setup: WorkerSetup, indices: np.ndarray) -> None:
     """Worker loop: build lanes, then answer ``sync``/``evaluate``/``tell``/``close`` messages."""
     import es_bench  # noqa: F401  (registers es_bench envs in this process)
 
-    try:
-        import torch
+    if needs_torch(setup):
+        import torch  # such workers are started with forkserver/spawn, never fork
 
         torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover
-        pass
     es: OpenAIES | None = None
     error: BaseException | None = None  # from a tell/sync, reported by the next evaluate
     setup_error: BaseException | None = None
@@ -144,18 +149,19 @@ def _worker_main(conn: Any, setup: WorkerSetup, indices: np.ndarray) -> None:
     while True:
         try:
             cmd, payload = conn.recv()
-        except EOFError:
+        except (EOFError, KeyboardInterrupt):  # master gone, or Ctrl-C in the terminal
             break
         if cmd == "close":
             break
         try:
+            if cmd == "sync":  # a full state replaces whatever went wrong before
+                es, error = OpenAIES.from_state_dict(payload), None
+                continue
             if setup_error is not None:
                 raise setup_error
             if error is not None:
                 raise error
-            if cmd == "sync":
-                es = OpenAIES.from_state_dict(payload)
-            elif cmd == "tell":
+            if cmd == "tell":
                 ask, fitness, lr = payload
                 es.learning_rate = lr
                 es.tell(ask, fitness)
@@ -171,11 +177,20 @@ def _worker_main(conn: Any, setup: WorkerSetup, indices: np.ndarray) -> None:
         except BaseException as exc:
             error = exc
             if cmd == "evaluate":
-                conn.send(("error", (exc, traceback.format_exc())))
+                _send_error(conn, exc)
                 error = None
     if evaluator is not None:
         evaluator.close()
     conn.close()
+
+
+def _send_error(conn: Any, exc: BaseException) -> None:
+    """Send an exception (or, if it cannot be pickled, its text) back to the master."""
+    tb = traceback.format_exc()
+    try:
+        conn.send(("error", (exc, tb)))
+    except Exception:
+        conn.send(("error", (EsBenchError(f"an ES worker failed: {exc!r}"), tb)))
 
 
 def _shutdown(procs: list[Any], conns: list[Any]) -> None:
@@ -223,8 +238,7 @@ class ProcessBackend(Backend):
         self.n_workers = min(n_workers, setup.population_size)
         if start_method is None:
             methods = mp.get_all_start_methods()
-            torch_forward = setup.forward_spec.has_conv or setup.forward_kind == "torch"
-            if "fork" in methods and not torch_forward:
+            if "fork" in methods and not needs_torch(setup):
                 start_method = "fork"
             else:
                 start_method = "forkserver" if "forkserver" in methods else "spawn"

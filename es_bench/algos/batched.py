@@ -234,6 +234,9 @@ def _np_activation(name: str, params: dict[str, float], x: np.ndarray) -> None:
         np.multiply(x, s, out=x)
 
 
+_MATMUL, _ADD, _TANH, _ACT = range(4)
+
+
 class NumpyForward(BatchedForward):
     """Batched MLP forward in NumPy (float32), with preallocated step buffers."""
 
@@ -242,7 +245,7 @@ class NumpyForward(BatchedForward):
             raise bad_value("policy", "a CNN policy", "use TorchForward for convolutions")
         super().__init__(spec)
         self._layers: list[Any] = []
-        self._buffers: dict[tuple[int, ...], list[np.ndarray]] = {}
+        self._buffers: dict[tuple[int, ...], list[tuple]] = {}  # input shape -> plan
         self._full_w: list[np.ndarray] = []
         self._full_b: list[np.ndarray | None] = []
 
@@ -269,37 +272,52 @@ class NumpyForward(BatchedForward):
             # Flatten: the MLP input is flattened once in __call__
         self._buffers = {}
 
-    def _run(self, x: np.ndarray, weights: list[np.ndarray], biases: list[Any], key: tuple) -> np.ndarray:
-        bufs = self._buffers.get(key)
-        if bufs is None:
-            bufs = []
-            shape = x.shape[:-1]
-            for w in weights:
-                bufs.append(np.empty((*shape, w.shape[-1]), dtype=np.float32))
-            self._buffers[key] = bufs
+    def _plan(self, shape: tuple[int, ...], weights: list[np.ndarray], biases: list[Any]) -> list[tuple]:
+        """Flat list of ``(kind, a, b)`` steps with preallocated outputs for inputs of ``shape``."""
+        plan: list[tuple] = []
         li = 0
-        h = x
         for layer in self._layers:
             if layer[0] == "linear":
-                out = bufs[li]
-                np.matmul(h, weights[li], out=out)
+                out = np.empty((*shape, weights[li].shape[-1]), dtype=np.float32)
+                plan.append((_MATMUL, weights[li], out))
                 if biases[li] is not None:
-                    out += biases[li]
-                h = out
+                    plan.append((_ADD, biases[li], None))
                 li += 1
+            elif layer[1] == "Tanh":
+                plan.append((_TANH, None, None))
+            elif layer[1] != "Identity":
+                plan.append((_ACT, layer[1], layer[2]))
+        return plan
+
+    @staticmethod
+    def _execute(x: np.ndarray, plan: list[tuple]) -> np.ndarray:
+        h = x
+        matmul, add, tanh = np.matmul, np.add, np.tanh
+        for kind, a, b in plan:
+            if kind == _MATMUL:
+                matmul(h, a, out=b)
+                h = b
+            elif kind == _ADD:
+                add(h, a, out=h)
+            elif kind == _TANH:
+                tanh(h, out=h)
             else:
-                _np_activation(layer[1], layer[2], h)
+                _np_activation(a, b, h)
         return h
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Forward ``(P, E, *obs_shape)`` float32 observations; returns ``(P, E, output_dim)``."""
-        p, e = obs.shape[0], obs.shape[1]
-        x = obs.reshape(p, e, -1)
+        shape = obs.shape
+        plan = self._buffers.get(shape)
+        if plan is None:
+            plan = self._plan(shape[:2], self._full_w, self._full_b)
+            self._buffers[shape] = plan
+        x = obs.reshape(shape[0], shape[1], -1)
         if x.dtype != np.float32:
             x = x.astype(np.float32)
         if self.spec.scale_images:
             x = x / np.float32(255.0)
-        return self._run(x, self._full_w, self._full_b, ("pop", p, e))
+        return self._execute(x, plan)
 
     def _gathered(self, obs: np.ndarray, candidate: np.ndarray) -> np.ndarray:
         n = obs.shape[0]
@@ -308,7 +326,7 @@ class NumpyForward(BatchedForward):
             x = x / np.float32(255.0)
         w = [wi[candidate] for wi in self._full_w]
         b = [None if bi is None else bi[candidate] for bi in self._full_b]
-        return self._run(x, w, b, ("gathered", n))[:, 0, :].copy()
+        return self._execute(x, self._plan((n, 1), w, b))[:, 0, :].copy()
 
 
 class TorchForward(BatchedForward):

@@ -276,13 +276,14 @@ class LockstepEvaluator:
         cap = st.max_episode_steps
         forward, head, lanes = self.forward, self.head, self.lanes
         obs_shape = self.obs_shape
+        pe_shape = (p, e, *obs_shape)
         obs = lanes.reset(seeds)
         t = 0
         while True:
             if moments is not None:
                 moments.push(obs, active)
             x = norm(obs) if norm is not None else obs
-            out = forward(x.reshape(p, e, *obs_shape))
+            out = forward(x.reshape(pe_shape))
             actions = head(out.reshape(n, -1))
             obs, rew, done = lanes.step(actions, active)
             np.add(returns, rew, out=returns, where=active)
