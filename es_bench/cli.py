@@ -29,6 +29,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--fresh", action="store_true", help="discard earlier results in the run directory")
     run.add_argument("--quiet", action="store_true", help="no progress output")
     run.add_argument("--no-report", action="store_true", help="skip the plots and markdown report")
+    run.add_argument("--executor", choices=["local", "ray"], help="where runs run (default: executor.kind)")
+    run.add_argument("--address", metavar="ADDR", help="Ray cluster (HOST:PORT); implies --executor ray")
 
     validate = sub.add_parser("validate", help="check a protocol file and show its runs")
     validate.add_argument("protocol", metavar="PROTOCOL", help="protocol YAML file")
@@ -64,8 +66,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "run":
             if args.jobs is not None and args.jobs < 1:
                 raise EsBenchError(f"--jobs: got {args.jobs}; use an integer >= 1")
+            if args.address is not None and args.executor == "local":
+                raise EsBenchError("--address: a Ray cluster address needs --executor ray")
+            executor = "ray" if args.address is not None and args.executor is None else args.executor
             return commands.cmd_run(
-                args.protocol, args.out, args.jobs, args.fresh, args.quiet, not args.no_report
+                args.protocol, args.out, args.jobs, args.fresh, args.quiet, not args.no_report,
+                executor=executor, address=args.address,
             )
         if args.command == "validate":
             return commands.cmd_validate(args.protocol)

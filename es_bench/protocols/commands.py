@@ -46,13 +46,17 @@ def cmd_run(
     quiet: bool,
     report: bool = True,
     out: TextIO | None = None,
+    executor: str | None = None,
+    address: str | None = None,
 ) -> int:
     """``es-bench run``: run or resume a protocol, print the summary, write the report."""
     from es_bench.protocols.run_summary import summary_table
     from es_bench.protocols.runner import run_protocol
 
     out = out or sys.stdout
-    result = run_protocol(protocol, out=out_dir, jobs=jobs, fresh=fresh, progress=not quiet)
+    result = run_protocol(
+        protocol, out=out_dir, jobs=jobs, fresh=fresh, progress=not quiet, executor=executor, address=address
+    )
     with Store(result.run_dir) as store:
         print(summary_table(store), file=out)
         unfinished = [r for r in store.runs() if r.status != "finished"]

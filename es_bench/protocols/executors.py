@@ -143,3 +143,12 @@ def _drain(queue: Any, on_event: EventFn | None) -> None:
                 on_event(event)
             except Exception:  # a display problem must never stop the study
                 pass
+
+
+def make_executor(kind: str, jobs: int | None, threads_per_run: int, address: str | None = None) -> Any:
+    """The executor ``kind`` (``"local"`` or ``"ray"``, see :mod:`es_bench.protocols.ray_executor`)."""
+    if kind == "ray":
+        from es_bench.protocols.ray_executor import RayExecutor
+
+        return RayExecutor(jobs, threads_per_run, address)
+    return LocalExecutor(jobs or 1, threads_per_run)

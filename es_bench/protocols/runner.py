@@ -29,7 +29,7 @@ from pathlib import Path
 from es_bench.errors import ConfigError, EsBenchError
 from es_bench.protocols import provenance
 from es_bench.protocols.execute import RunOutcome
-from es_bench.protocols.executors import LocalExecutor
+from es_bench.protocols.executors import make_executor
 from es_bench.protocols.loader import LoadedProtocol, load_protocol
 from es_bench.protocols.plan import (
     RunSpec,
@@ -133,6 +133,8 @@ def run_protocol(
     fresh: bool = False,
     progress: bool = True,
     command: str | None = None,
+    executor: str | None = None,
+    address: str | None = None,
 ) -> RunResult:
     """Run (or resume) a protocol.
 
@@ -143,6 +145,8 @@ def run_protocol(
         fresh: Delete earlier results in ``out`` first.
         progress: Show progress on stderr.
         command: The command line to record (default: ``sys.argv``).
+        executor: ``"local"`` or ``"ray"`` (default: the protocol's ``executor.kind``).
+        address: Ray cluster address (default: the protocol's ``executor.address``).
 
     Returns:
         What was run.
@@ -156,6 +160,9 @@ def run_protocol(
     specs, thresholds = plan_protocol(loaded)
     run_dir = Path(out) if out is not None else default_run_dir(p.name)
     n_jobs = jobs or p.executor.jobs
+    kind = executor or p.executor.kind
+    if kind == "ray":  # unset jobs: as many runs as the Ray cluster fits
+        n_jobs = jobs or (p.executor.jobs if "jobs" in p.executor.model_fields_set else None)
     with run_dir_lock(run_dir):
         if fresh:
             remove_store(run_dir)
@@ -177,10 +184,10 @@ def run_protocol(
                 provenance.collect(threads_per_run=p.executor.threads_per_run, jobs=n_jobs),
             )
             result = RunResult(run_dir, len(specs), len(specs) - len(todo))
-            executor = LocalExecutor(n_jobs, p.executor.threads_per_run)
+            runs = make_executor(kind, n_jobs, p.executor.threads_per_run, address or p.executor.address)
             display = ProgressDisplay(len(specs), result.skipped, enabled=progress)
             with display:
-                for outcome in executor.run(todo, run_dir, session, display.on_event):
+                for outcome in runs.run(todo, run_dir, session, display.on_event):
                     result.outcomes.append(outcome)
                     display.finished(outcome)
             store.end_session(session)

@@ -174,11 +174,12 @@ class AlgorithmEntry(_Model):
 
 
 class Executor(_Model):
-    """Where runs execute: ``local`` processes, ``jobs`` at a time."""
+    """Where runs execute: ``local`` processes, ``jobs`` at a time, or ``ray`` tasks (``address``)."""
 
-    kind: Literal["local"] = "local"
+    kind: Literal["local", "ray"] = "local"
     jobs: int = Field(default=1, gt=0)
     threads_per_run: int = Field(default=1, gt=0)
+    address: str | None = None
 
 
 class Protocol(_Model):

@@ -126,8 +126,8 @@ BAD = [
     ),
     (
         "executor-kind",
-        _sub("executor: {jobs: 1}", "executor: {kind: ray}"),
-        "executor.kind: expected one of 'local', got 'ray'",
+        _sub("executor: {jobs: 1}", "executor: {kind: slurm}"),
+        "executor.kind: expected one of 'local' or 'ray', got 'slurm'",
     ),
 ]
 
