@@ -359,7 +359,7 @@ class OpenAIES:
         if ask.antithetic:
             weights = weights[0::2] - weights[1::2]
         eps = self.noise(ask)
-        grad = (weights.astype(self.dtype) @ eps) / self.dtype.type(
+        grad = _weighted_sum(weights.astype(self.dtype), eps) / self.dtype.type(
             ask.population_size * self.sigma
         )
         descent = -grad
@@ -518,3 +518,17 @@ __all__ = [
     "shape_fitness",
     "zscore",
 ]
+
+
+def _weighted_sum(weights: np.ndarray, eps: np.ndarray) -> np.ndarray:
+    """``weights @ eps``, summed in a fixed order whatever the BLAS thread count.
+
+    A multi-threaded BLAS splits the reduction differently with 1 and 2 threads, so the same
+    generation would give different last bits in a 1-thread worker replica and a 2-thread
+    master. Accumulating row by row costs ``len(weights)`` vector operations and is exactly
+    reproducible everywhere.
+    """
+    out = np.zeros(eps.shape[1], dtype=eps.dtype)
+    for w, row in zip(weights, eps, strict=True):
+        out += w * row
+    return out
