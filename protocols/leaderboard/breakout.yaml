@@ -3,7 +3,8 @@
 # Generated from the paper protocol by changing only: name, description, seeds, budget,
 # eval, executor (and entry-level budgets, which are replaced by the run budget), so every
 # hyperparameter and its sourcing comment stay in the paper file. 180 s of training per run.
-# Reproduce: es-bench run protocols/leaderboard/breakout.yaml
+# ES deviates from the paper here (1 episode of at most 2000 steps per candidate, see the es entry)
+# so that a generation fits the budget several times. Reproduce: es-bench run protocols/leaderboard/breakout.yaml
 name: lb-breakout
 description: Leaderboard budget (180 s of training per run) of protocols/paper/breakout.yaml.
 env: {id: es_bench/Breakout-v0}
@@ -37,8 +38,8 @@ algorithms:
     policy: CnnPolicy
     hyperparams:
       population_size: 50
-      episodes_per_candidate: 5
-      max_episode_steps: 10_000      # see "Stalling" above
+      episodes_per_candidate: 1      # leaderboard budget: the paper's 5 episodes x 10k steps x 50
+      max_episode_steps: 2_000       # candidates is one 2.5M-step generation, longer than the budget
       sigma: 0.2
       learning_rate: 0.01
       antithetic: true
