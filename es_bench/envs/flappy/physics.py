@@ -57,42 +57,32 @@ def state_code(vel: np.ndarray, thrust: np.ndarray, flapped: np.ndarray) -> np.n
     return ((vel.astype(np.intp) - VEL_MIN) * 2 + thrust) * 2 + flapped
 
 
-def case_index(vel: np.ndarray, thrust: np.ndarray, flapped: np.ndarray, flap: np.ndarray) -> np.ndarray:
-    """Row of :class:`StepTable` for each bird: ``state_code * 2 + flap`` (vectorised)."""
-    return state_code(vel, thrust, flapped) * 2 + flap
-
-
 @dataclass(frozen=True)
 class StepTable:
     """The motion of a bird over one agent step, for each of the 152 cases.
+
+    Rows are ``state_code(vel, thrust, flapped) * 2 + flap``.
 
     Attributes:
         dy_start: ``(152, frame_skip)``: y offset at the start of each frame (where PLE checks
             collisions), relative to the y at the start of the step.
         dy_after: ``(152, frame_skip)``: y offset after each frame's move.
         vel_after: ``(152, frame_skip)``: velocity after each frame.
-        thrust_after: ``(152, frame_skip)`` bool.
-        flapped_after: ``(152, frame_skip)`` bool.
+        code_after: ``(152, frame_skip)``: :func:`state_code` after each frame.
         y_min: ``(152,)``: lowest ``dy_start`` of the step (the highest point on screen).
         y_max: ``(152,)``: highest ``dy_start`` of the step.
-        dy_end, vel_end, thrust_end, flapped_end: ``(152,)``: the last column of the ``*_after``
-            tables, contiguous for the fast path.
-        code_after: ``(152, frame_skip)``: :func:`state_code` after each frame.
-        code_end: ``(152,)``: its last column.
+        dy_end, vel_end, code_end: ``(152,)``: the last column of the ``*_after`` tables,
+            contiguous for the fast path.
     """
 
     dy_start: np.ndarray
     dy_after: np.ndarray
     vel_after: np.ndarray
-    thrust_after: np.ndarray
-    flapped_after: np.ndarray
+    code_after: np.ndarray
     y_min: np.ndarray
     y_max: np.ndarray
     dy_end: np.ndarray
     vel_end: np.ndarray
-    thrust_end: np.ndarray
-    flapped_end: np.ndarray
-    code_after: np.ndarray
     code_end: np.ndarray
 
 
@@ -107,8 +97,8 @@ def step_table(frame_skip: int) -> StepTable:
         for thrust0 in (False, True):
             for flapped0 in (False, True):
                 for flap in (False, True):
-                    r = int(case_index(np.array([v]), np.array([thrust0]), np.array([flapped0]),
-                                       np.array([flap]))[0])
+                    code = state_code(np.array([v]), np.array([thrust0]), np.array([flapped0]))
+                    r = int(code[0]) * 2 + flap
                     # start high enough that the "y > -48" rule never bites
                     y, vel, thrust, flapped = 1000.0, float(v), thrust0, flapped0
                     for f in range(frame_skip):
@@ -120,9 +110,8 @@ def step_table(frame_skip: int) -> StepTable:
                         flapped_after[r, f] = flapped
     code_after = state_code(vel_after, thrust_after, flapped_after)
     return StepTable(
-        dy_start, dy_after, vel_after, thrust_after, flapped_after,
+        dy_start, dy_after, vel_after, code_after,
         y_min=dy_start.min(axis=1), y_max=dy_start.max(axis=1),
         dy_end=dy_after[:, -1].copy(), vel_end=vel_after[:, -1].copy(),
-        thrust_end=thrust_after[:, -1].copy(), flapped_end=flapped_after[:, -1].copy(),
-        code_after=code_after, code_end=code_after[:, -1].copy(),
+        code_end=code_after[:, -1].copy(),
     )
