@@ -48,6 +48,71 @@ def test_scalar_and_vector_agree_for_thousands_of_steps(normalize_obs, reward_sc
     assert episodes > 30
 
 
+def _pipe_seeking_actions(raw_obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Flap when the bird is low in the next gap (raw features), with some noise: passes pipes."""
+    n = len(raw_obs)
+    threshold = raw_obs[:, 3] + 40 + 30 * rng.random(n)
+    actions = ((raw_obs[:, 0] > threshold) & (raw_obs[:, 1] >= 0)).astype(np.int64)
+    actions[rng.random(n) < 0.02] ^= 1
+    return actions
+
+
+@pytest.mark.parametrize("frame_skip", [1, 2, 8, 16])
+@pytest.mark.parametrize("autoreset_mode", ["NextStep", "SameStep"])
+def test_scalar_and_vector_agree_while_passing_pipes(frame_skip, autoreset_mode):
+    """Every frame skip the vector env accepts, both autoreset modes, a policy that scores."""
+    n, steps = 8, max(1500, 6000 // frame_skip)
+    kwargs = {"normalize_obs": False, "frame_skip": frame_skip, "max_episode_steps": 300}
+    venv = gym.make_vec("FlappyBird-v0", num_envs=n, autoreset_mode=autoreset_mode, **kwargs)
+    envs = [gym.make("FlappyBird-v0", **kwargs) for _ in range(n)]
+    vobs, _ = venv.reset(seed=7)
+    for i, env in enumerate(envs):
+        assert np.array_equal(vobs[i], env.reset(seed=7 + i)[0])
+    rng = np.random.default_rng(1)
+    restart = np.zeros(n, dtype=bool)
+    pipes = 0
+    for t in range(steps):
+        actions = _pipe_seeking_actions(vobs, rng)
+        vobs, vrew, vterm, vtrunc, info = venv.step(actions)
+        for i, env in enumerate(envs):
+            if restart[i]:  # NEXT_STEP: this step only resets the sub-env
+                obs, _ = env.reset()
+                rew, term, trunc, restart[i] = 0.0, False, False, False
+            else:
+                obs, rew, term, trunc, _ = env.step(int(actions[i]))
+                pipes += rew >= 1.0
+            assert (vrew[i], vterm[i], vtrunc[i]) == (rew, term, trunc), (t, i)
+            if term or trunc:
+                if autoreset_mode == "SameStep":
+                    assert np.array_equal(info["final_obs"][i], obs), (t, i)
+                    obs, _ = env.reset()
+                else:
+                    restart[i] = True
+            assert np.array_equal(vobs[i], obs), (t, i)
+    assert pipes > 100  # the comparison covered scoring and pipe recycling
+
+
+def test_batched_pipe_positions_equal_the_scalar_engine_floats():
+    """Pipe x off screen too (below x = 2 PLE's repeated subtraction rounds)."""
+    from es_bench.envs.flappy.engine import FlappyEngine
+    from es_bench.envs.flappy.scalar_engine import ScalarFlappyEngine
+
+    batched, scalar = FlappyEngine(1), ScalarFlappyEngine()
+    batched.invincible = True
+    rng = np.random.default_rng(0)
+    batched.reset([0], [rng])
+    scalar.reset(np.random.default_rng(0))
+    seen = set()
+    for _ in range(400):
+        batched.step(np.zeros(1, bool))
+        for _ in range(4):
+            scalar._frame(False)
+        assert batched.pipe_x[0].tolist() == scalar.pipe_x
+        assert batched.pipe_gap_top[0].tolist() == scalar.pipe_gap_top
+        seen.update(scalar.pipe_x)
+    assert min(seen) < -50 and max(seen) > 390
+
+
 def test_next_step_autoreset_semantics():
     venv = gym.make_vec("FlappyBird-v0", num_envs=2)
     venv.reset(seed=0)
@@ -92,6 +157,7 @@ def test_truncation_in_vector_env():
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"num_envs": 0}, "invalid num_envs: got 0"),
     ({"num_envs": 2, "frame_skip": 0}, "invalid frame_skip: got 0"),
+    ({"num_envs": 2, "frame_skip": 17}, "invalid frame_skip: got 17; the vector env supports at most 16"),
     ({"num_envs": 2, "autoreset_mode": "Sometimes"}, "invalid autoreset_mode: got 'Sometimes'"),
     ({"num_envs": 2, "max_episode_steps": -1}, "invalid max_episode_steps: got -1"),
 ])

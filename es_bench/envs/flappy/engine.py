@@ -1,9 +1,10 @@
-"""The batched Flappy Bird engine that serves both the scalar and the vector env.
+"""The batched Flappy Bird engine behind the vector env (``gym.make_vec("FlappyBird-v0")``).
 
 One :class:`FlappyEngine` holds the state of ``num_envs`` birds as NumPy arrays and advances all
-of them in one call, frame by frame, with PLE's FlappyBird rules (see
-:mod:`es_bench.envs.flappy.constants`). The scalar env is this engine with ``num_envs=1``, so the
-scalar and vector envs cannot drift apart.
+of them by one agent step in one call, with PLE's FlappyBird rules (see
+:mod:`es_bench.envs.flappy.constants`). The scalar env runs the same rules frame by frame in
+pure Python (:mod:`es_bench.envs.flappy.scalar_engine`); ``tests/envs/test_flappy_vector.py``
+checks that the two agree bit for bit.
 
 Per PLE frame, in PLE's order (the bird's motion itself is :func:`es_bench.envs.flappy.physics.bird_frame`):
 
@@ -19,7 +20,10 @@ Per PLE frame, in PLE's order (the bird's motion itself is :func:`es_bench.envs.
 4. pipes move ``x -= 4``.
 
 An agent step repeats its action for ``frame_skip`` frames (as PLE's ``frame_skip`` does, so a
-flap action flaps on every frame) and stops early when the bird dies.
+flap action flaps on every frame) and stops early when the bird dies. The engine computes a
+whole step at once from look-up tables (:mod:`es_bench.envs.flappy.tables`): bird y, pipe
+positions and the bird's motion state are small integers, and the death checks of all frames
+of a step are bit masks.
 
 Differences from PLE, on purpose: velocity and thrust are reset at every episode start (PLE keeps
 the velocity of the previous episode); gaps are drawn from each sub-env's own
@@ -35,25 +39,26 @@ from functools import lru_cache
 import numpy as np
 
 from es_bench.envs.flappy import constants as C
-from es_bench.envs.flappy.physics import state_code, step_table
+from es_bench.envs.flappy import tables as T
+from es_bench.envs.flappy.physics import state_code
 
 REWARD_SCHEMES = ("paper", "original")
 N_FEATURES = 8
+DEFAULT_GAP_BLOCKS = 4  # blocks drawn per refill: a quarter of the random-draw calls
 
 
 class FlappyEngine:
     """State and rules of ``num_envs`` independent Flappy Bird games.
 
     Attributes:
-        y: Bird centre y (pixels, down is positive), shape ``(num_envs,)``.
-        vel: Bird vertical velocity (pixels per frame), shape ``(num_envs,)``.
-        thrust: Whether a thrust was applied on the previous frame (PLE's ``thrust_time > 0``).
-        flapped: Whether a flap is armed (PLE's ``flapped``).
-        pipe_x: Pipe centre x, shape ``(num_envs, 3)``.
-        pipe_gap_top: Pipe gap top y, shape ``(num_envs, 3)``.
         alive: Whether each bird is alive.
         score: Pipes passed in the current episode.
         frames: Frames played in the current episode.
+        invincible: Analysis only: birds never die (used to count the pipes of an episode).
+
+    The bird and pipe state is stored as integer codes (see :mod:`.tables`); the properties
+    :attr:`y`, :attr:`vel`, :attr:`thrust`, :attr:`flapped` and :attr:`pipe_x` give it in
+    PLE's units.
     """
 
     def __init__(
@@ -61,46 +66,54 @@ class FlappyEngine:
         num_envs: int,
         frame_skip: int = C.FRAME_SKIP,
         reward_scheme: str = "paper",
-        gap_blocks: int = 1,
+        gap_blocks: int = DEFAULT_GAP_BLOCKS,
     ):
         """Create the engine (call :meth:`reset` before stepping).
 
         Args:
             num_envs: Number of birds simulated together.
-            frame_skip: PLE frames per agent step (the action repeats on each).
+            frame_skip: PLE frames per agent step (the action repeats on each), at most
+                :data:`~es_bench.envs.flappy.tables.MAX_VECTOR_FRAME_SKIP`.
             reward_scheme: ``"paper"`` (+0.1 per step survived, +1 per pipe, -1 on death) or
                 ``"original"`` (+0.1 per frame survived, +1 per pipe, -5 on death).
             gap_blocks: Blocks of ``GAP_BUFFER`` gaps drawn at a time. The gap sequence a seed
-                gives does not depend on it (blocks are always drawn one after another); the
-                planner uses a large value so that no refill happens within an episode.
+                gives does not depend on it (blocks are always drawn one after another, and a
+                new episode that finds fewer than 3 gaps left in its block skips to the next
+                block, as the scalar engine does).
         """
-        self.num_envs = int(num_envs)
+        self.num_envs = n = int(num_envs)
         self.frame_skip = int(frame_skip)
         self.reward_scheme = reward_scheme
-        n = self.num_envs
-        self.y = np.full(n, C.BIRD_START_Y)
-        self.vel = np.zeros(n)
-        self._code = state_code(self.vel, np.zeros(n, bool), np.zeros(n, bool))
-        self.pipe_x = np.tile(np.asarray(C.PIPE_INITIAL_X), (n, 1))
+        self._t = T.step_tables(self.frame_skip)
+        self._yb = np.full(n, int(C.BIRD_START_Y) + T.Y_BIAS, dtype=np.int64)
+        self._start_code = int(state_code(np.zeros(1), np.zeros(1, bool), np.ones(1, bool))[0])
+        self._code = np.full(n, self._start_code, dtype=np.intp)
+        self._xb = np.tile(np.asarray(T.INITIAL_CODES, dtype=np.int64), (n, 1))
         self.pipe_gap_top = np.zeros((n, C.N_PIPES), dtype=np.int64)
         self.alive = np.ones(n, dtype=bool)
         self.score = np.zeros(n, dtype=np.int64)
         self.frames = np.zeros(n, dtype=np.int64)
+        self.invincible = False
         self.gap_blocks = int(gap_blocks)
-        self.invincible = False  # analysis only: birds never die (used to count reachable pipes)
-        self._gap_buffer = np.zeros((n, C.GAP_BUFFER * self.gap_blocks), dtype=np.int64)
+        self._gap_buffer = np.zeros((n, C.GAP_BUFFER * self.gap_blocks), dtype=np.int16)
         self._gap_next = np.zeros(n, dtype=np.int64)
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._rows = np.arange(n)
-        self._rows3 = self._rows * C.N_PIPES
+        self._rows3 = np.arange(n) * C.N_PIPES
         self._next_pipe = np.zeros(n, dtype=np.intp)  # index of the next pipe (cyclic order)
         self._after_next = (np.arange(C.N_PIPES) + 1) % C.N_PIPES
         self._before = (np.arange(C.N_PIPES) - 1) % C.N_PIPES
-        self._table = step_table(self.frame_skip)
-        self._start_code = int(state_code(np.zeros(1), np.zeros(1, bool), np.ones(1, bool))[0])
         self._pipe_cols = np.arange(C.N_PIPES)[None, :]
-        self._frame_index = np.arange(self.frame_skip)[None, :]
-        self._frame_offsets = C.PIPE_SPEED * self._frame_index
+
+    # ------------------------------------------------------------- state views
+    @property
+    def y(self) -> np.ndarray:
+        """Bird centre y (pixels, down is positive), float64 ``(num_envs,)``."""
+        return (self._yb - T.Y_BIAS).astype(np.float64)
+
+    @property
+    def vel(self) -> np.ndarray:
+        """Bird vertical velocity (pixels per frame), float64 ``(num_envs,)``."""
+        return _VEL_OF_CODE[self._code]
 
     @property
     def thrust(self) -> np.ndarray:
@@ -112,12 +125,27 @@ class FlappyEngine:
         """Whether a flap is armed (PLE's ``flapped``)."""
         return self._code & 1 == 1
 
+    @property
+    def pipe_x(self) -> np.ndarray:
+        """Pipe centre x, float64 ``(num_envs, 3)``: the exact values PLE's arithmetic gives."""
+        return T.pipe_positions()[self._xb]
+
     def set_bird_state(self, y: np.ndarray, vel: np.ndarray, thrust: np.ndarray,
                        flapped: np.ndarray) -> None:
-        """Set every bird's motion state (used by the planner)."""
-        self.y = np.asarray(y, dtype=np.float64).copy()
-        self.vel = np.asarray(vel, dtype=np.float64).copy()
-        self._code = state_code(self.vel, np.asarray(thrust, bool), np.asarray(flapped, bool))
+        """Set every bird's motion state (used by the planner); ``y`` must be integers."""
+        self._yb = np.rint(np.asarray(y, dtype=np.float64)).astype(np.int64) + T.Y_BIAS
+        self._code = state_code(np.asarray(vel, dtype=np.float64), np.asarray(thrust, bool),
+                                np.asarray(flapped, bool))
+
+    def copy_pipes(self, src: FlappyEngine, src_row: int | slice, dst_rows: int | slice) -> None:
+        """Copy the pipes, gap sequence and episode counters of ``src`` rows (used by the planner)."""
+        self._xb[dst_rows] = src._xb[src_row]
+        self.pipe_gap_top[dst_rows] = src.pipe_gap_top[src_row]
+        self._gap_buffer[dst_rows] = src._gap_buffer[src_row]
+        self._gap_next[dst_rows] = src._gap_next[src_row]
+        self._next_pipe[dst_rows] = src._next_pipe[src_row]
+        self.score[dst_rows] = src.score[src_row]
+        self.frames[dst_rows] = src.frames[src_row]
 
     # ------------------------------------------------------------------ reset
     def reset(
@@ -127,60 +155,60 @@ class FlappyEngine:
 
         A sub-env given a new generator (a new seed) starts a fresh gap sequence from it; one
         given the generator it already had carries on with its gap sequence, so an autoreset
-        costs no random draw until the current block of gaps is used up.
+        costs no random draw until its buffer of gaps is used up.
 
         Args:
             indices: Sub-env indices to reset.
             rngs: One generator per index; the sub-env keeps drawing its gaps from it.
                 ``None`` keeps each sub-env's current generator (an autoreset).
         """
-        for i, rng in zip(indices, rngs or (), strict=rngs is not None):
-            if rng is not self._rngs[i]:
-                self._rngs[i] = rng
-                self._gap_buffer[i] = self._draw_gaps(rng)
-                self._gap_next[i] = 0
-        idx = np.asarray(indices, dtype=np.int64)
+        if rngs is not None:
+            for i, rng in zip(indices, rngs, strict=True):
+                if rng is not self._rngs[i]:
+                    self._rngs[i] = rng
+                    self._refill(int(i))
+        idx = np.asarray(indices, dtype=np.intp)
         if idx.size == 0:
             return
-        self.y[idx] = C.BIRD_START_Y
-        self.vel[idx] = 0.0
+        self._yb[idx] = int(C.BIRD_START_Y) + T.Y_BIAS
         self._code[idx] = self._start_code  # velocity 0, a flap armed: PLE starts with a flap
-        self.pipe_x[idx] = C.PIPE_INITIAL_X
+        self._xb[idx] = T.INITIAL_CODES
         self._next_pipe[idx] = 0
         self.pipe_gap_top[idx] = self._take_start_gaps(idx)
         self.alive[idx] = True
         self.score[idx] = 0
         self.frames[idx] = 0
 
-    def _draw_gaps(self, rng: np.random.Generator) -> np.ndarray:
-        blocks = [rng.integers(C.PIPE_GAP_TOP_MIN, C.PIPE_GAP_TOP_MAX + 1, size=C.GAP_BUFFER)
-                  for _ in range(self.gap_blocks)]
-        return np.concatenate(blocks)
+    def _refill(self, i: int) -> None:
+        rng = self._rngs[i]
+        assert rng is not None
+        # one draw of k blocks gives the same numbers as k draws of one block
+        self._gap_buffer[i] = rng.integers(C.PIPE_GAP_TOP_MIN, C.PIPE_GAP_TOP_MAX + 1,
+                                           size=self._gap_buffer.shape[1])
+        self._gap_next[i] = 0
 
     def _take_start_gaps(self, idx: np.ndarray) -> np.ndarray:
-        """The 3 gaps of a new episode; a buffer with fewer than 3 left is refilled first."""
-        size = self._gap_buffer.shape[1]
-        short = idx[self._gap_next[idx] + C.N_PIPES > size]
-        for i in short:  # rare
-            rng = self._rngs[i]
-            assert rng is not None
-            self._gap_buffer[i] = self._draw_gaps(rng)
-            self._gap_next[i] = 0
-        cols = self._gap_next[idx, None] + self._pipe_cols
-        gaps = self._gap_buffer[idx[:, None], cols]
-        self._gap_next[idx] += C.N_PIPES
+        """The 3 gaps of a new episode; a block with fewer than 3 left is skipped."""
+        pos = self._gap_next[idx]
+        block_end = (pos // C.GAP_BUFFER + 1) * C.GAP_BUFFER
+        pos = np.where(pos + C.N_PIPES > block_end, block_end, pos)
+        short = pos + C.N_PIPES > self._gap_buffer.shape[1]
+        if short.any():  # rare: once every gap_blocks * GAP_BUFFER gaps per bird
+            for i in idx[short]:
+                self._refill(int(i))
+            pos[short] = 0
+        gaps = self._gap_buffer[idx[:, None], pos[:, None] + self._pipe_cols]
+        self._gap_next[idx] = pos + C.N_PIPES
         return gaps
 
     def _take_gaps(self, idx: np.ndarray) -> np.ndarray:
-        exhausted = idx[self._gap_next[idx] >= self._gap_buffer.shape[1]]
-        for i in exhausted:  # rare: once every GAP_BUFFER pipes per bird
-            rng = self._rngs[i]
-            assert rng is not None
-            self._gap_buffer[i] = self._draw_gaps(rng)
-            self._gap_next[i] = 0
-        gaps = self._gap_buffer[idx, self._gap_next[idx]]
-        self._gap_next[idx] += 1
-        return gaps
+        exhausted = self._gap_next[idx] >= self._gap_buffer.shape[1]
+        if exhausted.any():
+            for i in idx[exhausted]:
+                self._refill(int(i))
+        pos = self._gap_next[idx]
+        self._gap_next[idx] = pos + 1
+        return self._gap_buffer[idx, pos]
 
     # ------------------------------------------------------------------- step
     def step(
@@ -188,120 +216,76 @@ class FlappyEngine:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance every live bird by one agent step (``frame_skip`` frames).
 
-        The whole step is computed at once: the bird's motion over the step comes from
-        :func:`~es_bench.envs.flappy.physics.step_table`; only the next pipe can be in the
-        collision or scoring window during one step (pipes are at least 144 px apart), so the
-        checks of all frames are done on ``(num_envs, frame_skip)`` arrays; a bird that dies
-        stops at its death frame, exactly as PLE stops playing frames after a death.
+        Only the next pipe can be in the collision or scoring window during one step (pipes
+        are 144 px apart), so a bird's death frame is the lowest set bit of
+        ``(gap[case, y - gap_top] & window[pipe]) | bounds[case, y]`` (see :mod:`.tables`); a
+        bird that dies stops after its death frame, as PLE stops playing frames after a death.
 
         Args:
             flap: Boolean array, ``True`` where the action is 1 (flap).
             mask: Optional boolean array; birds where it is ``False`` are left untouched.
 
         Returns:
-            ``(reward, died, pipes)``: float64 rewards of this step, whether each bird died in
-            this step, and the number of pipes passed in this step.
+            ``(reward, died, passed)``: float64 rewards of this step (0 for birds that did not
+            play), whether each bird died in this step, and whether it passed a pipe.
         """
-        fs = self.frame_skip
-        n = self.num_envs
+        t = self._t
         live = self.alive if mask is None else self.alive & mask
-        case = self._code * 2 + np.asarray(flap, dtype=bool)
-        table = self._table
-        y0 = self.y
+        partial = not live.all()
+        case = self._code * 2 + flap
         n1 = self._rows3 + self._next_pipe
-        nx0 = self.pipe_x.ravel()[n1]
-        gap = self.pipe_gap_top.ravel()[n1]
-        span = C.PIPE_SPEED * (fs - 1)  # how far the pipes move between the first and last check
-
-        # Fast screen on whole-step bounds: the lowest and highest y the step's checks see.
-        lo = y0 + table.y_min[case]
-        hi = y0 + table.y_max[case]
-        nx_last = nx0 - span
-        touches = (nx0 > C.PIPE_HIT_MIN_X) & (nx_last < C.PIPE_HIT_MAX_X)
-        inside = (nx_last > C.PIPE_HIT_MIN_X) & (nx0 < C.PIPE_HIT_MAX_X)  # every check in window
-        risky = ((hi >= C.GROUND_DEATH_Y) | (lo <= C.CEILING_DEATH_Y) | (touches & ~inside)
-                 | (inside & ((lo <= gap) | (hi > gap + C.GAP_SAFE_BOTTOM_OFFSET))))
-        risky &= live
+        x_next = self._xb.ravel()[n1]
         if self.invincible:
-            risky[:] = False
-        # a pipe scores on the one check that sees 83 <= x < 87; it exists iff x0 in [83, 87 + span)
-        pipes = ((nx0 >= C.SCORE_MIN_X) & (nx0 < C.SCORE_MAX_X + span) & live).astype(np.int64)
-        died = np.zeros(n, dtype=bool)
-        death_frame = np.full(n, fs - 1)
-
-        if risky.any():  # frame-by-frame checks for the few birds that may die this step
-            idx = np.flatnonzero(risky)
-            ys = y0[idx, None] + table.dy_start[case[idx]]
-            nx = nx0[idx, None] - self._frame_offsets
-            g = gap[idx, None]
-            dead_f = (((nx > C.PIPE_HIT_MIN_X) & (nx < C.PIPE_HIT_MAX_X)
-                       & ((ys <= g) | (ys > g + C.GAP_SAFE_BOTTOM_OFFSET)))
-                      | (ys >= C.GROUND_DEATH_Y) | (ys <= C.CEILING_DEATH_Y))
-            dies = dead_f.any(axis=1)
-            if dies.any():
-                d_idx = idx[dies]
-                d_frame = dead_f[dies].argmax(axis=1)
-                died[d_idx] = True
-                death_frame[d_idx] = d_frame
-                nxd = nx[dies]
-                counted = self._frame_index <= d_frame[:, None]  # frames played, death included
-                pipes[d_idx] = ((nxd >= C.SCORE_MIN_X) & (nxd < C.SCORE_MAX_X) & counted).sum(axis=1)
-        # bird state after the step, assuming every bird plays all frames ...
-        vel0, code0 = self.vel, self._code
-        self.y = y0 + table.dy_end[case]
-        self.vel = table.vel_end[case]
-        self._code = table.code_end[case]
-        played = np.full(n, fs)
-        # ... then patch the birds that died (stopped at their death frame) or did not play
-        odd = np.flatnonzero(died | ~live)
-        if odd.size:
-            p_odd = np.where(live[odd], death_frame[odd] + 1, 0)
-            played[odd] = p_odd
-            last = np.maximum(p_odd - 1, 0)
-            c_odd = case[odd]
-            moved = p_odd > 0
-            self.y[odd] = np.where(moved, y0[odd] + table.dy_after[c_odd, last], y0[odd])
-            self.vel[odd] = np.where(moved, table.vel_after[c_odd, last], vel0[odd])
-            self._code[odd] = np.where(moved, table.code_after[c_odd, last], code0[odd])
+            played = np.full(self.num_envs, self.frame_skip)
+            died = np.zeros(self.num_envs, dtype=bool)
+        else:
+            at_y = case * T.ROW + self._yb
+            at_gap = at_y - self.pipe_gap_top.ravel()[n1]
+            dead = (t.gap[at_gap] & t.window[x_next]) | t.bounds[at_y]
+            played = t.played[dead]
+            died = dead != 0
+        if partial:
+            played = np.where(live, played, 0)
+            died &= live
+        passed = t.score_frame[x_next] < played
+        after = case * (self.frame_skip + 1) + played
+        self._yb += t.dy[after]
+        self._code = t.code[after]
         self._move_pipes(played, n1)
-        self.alive = self.alive & ~died
+        self.alive = self.alive & ~died if partial else ~died
         self.frames += played
-        self.score += pipes
+        self.score += passed
 
         if self.reward_scheme == "paper":
-            reward = np.where(died, -1.0, 0.1) + pipes
+            reward = np.where(died, -1.0, 0.1) + passed
         else:  # +0.1 per frame that ends alive: the frames before the death frame
-            survived = np.where(died, death_frame, played)
-            reward = 0.1 * survived + pipes + np.where(died, -5.0, 0.0)
-        return np.where(live, reward, 0.0), died, pipes
+            reward = 0.1 * (played - died) + passed - 5.0 * died
+        if partial:
+            reward = np.where(live, reward, 0.0)
+        return reward, died, passed
 
     def _move_pipes(self, played: np.ndarray, next_flat: np.ndarray) -> None:
         """Move pipes by the frames played, recycling the one that left the screen (PLE order).
 
         Pipes keep their cyclic order, so the only pipe that can leave the screen is the one
-        behind the next pipe.
+        behind the next pipe. It leaves on the first checked frame that sees ``x < -52``; a pipe
+        that moved ``p`` frames was checked last one frame earlier, at its code plus 10, and a
+        pipe that did not move has ``x >= -56`` (so no test of ``played > 0`` is needed).
         """
-        pf = played.astype(np.float64)
+        xb = self._xb
+        xb -= (10 * played)[:, None]
+        flat = xb.ravel()
         prev_flat = self._rows3 + self._before[self._next_pipe]
-        flat_x = self.pipe_x.ravel()
-        x0 = flat_x[prev_flat]
-        # recycled at the first played frame f whose check sees x0 - 4f < -52
-        recycle = (x0 - C.PIPE_SPEED * (pf - 1) < C.PIPE_RECYCLE_BELOW_X) & (played > 0)
-        px = self.pipe_x - C.PIPE_SPEED * pf[:, None]
+        recycle = flat[prev_flat] + 10 < T.RECYCLE_BELOW_CODE
         if recycle.any():
             rows = np.flatnonzero(recycle)
-            xr = x0[rows]
-            first = np.where(xr + 52.0 >= 0, np.floor((xr + 52.0) / C.PIPE_SPEED) + 1, 0.0)
-            remaining = pf[rows] - first  # frames after (and including) the recycling one
-            new_x = np.full(rows.size, C.PIPE_RECYCLE_X)
-            for _ in range(int(remaining.max())):  # sequential subtraction, as PLE does
-                new_x = np.where(remaining > 0, new_x - C.PIPE_SPEED, new_x)
-                remaining = remaining - 1
-            px.ravel()[prev_flat[rows]] = new_x
-            self.pipe_gap_top.ravel()[prev_flat[rows]] = self._take_gaps(rows)
-        self.pipe_x = px
+            at = prev_flat[rows]
+            start = flat[at] + 10 * played[rows] - T.X_BIAS  # 2.5 * x at the start of the step
+            first = np.maximum((start - (T.RECYCLE_BELOW_CODE - T.X_BIAS)) // 10 + 1, 0)
+            flat[at] = T.RECYCLE_CODE - 10 * (played[rows] - first)  # moved after recycling
+            self.pipe_gap_top.ravel()[at] = self._take_gaps(rows)
         # the next pipe is the first, in cyclic order, whose right edge is ahead of the bird
-        passed = px.ravel()[next_flat] <= C.PIPE_HIT_MIN_X
+        passed = flat[next_flat] <= T.PASSED_MAX_CODE
         self._next_pipe = np.where(passed, self._after_next[self._next_pipe], self._next_pipe)
 
     # ----------------------------------------------------------- observation
@@ -332,32 +316,29 @@ class FlappyEngine:
         """The observations as a C-contiguous float32 ``(num_envs, 8)`` array.
 
         Equal, bit for bit, to ``normalize_features(game_state()).astype(np.float32)`` (or the
-        raw features): bird y, velocity and gap heights are integers, so their float32 values
-        come from look-up tables computed with that same formula; only the pipe distances are
-        computed each time.
+        raw features): every feature is a function of one stored integer (bird y, state code,
+        pipe code, gap top), so its float32 values come from look-up tables computed with
+        that same formula.
         """
         lut = _feature_tables(normalize)
         n1 = self._rows3 + self._next_pipe
         n2 = self._rows3 + self._after_next[self._next_pipe]
-        px = self.pipe_x.ravel()
+        xb = self._xb.ravel()
         gap = self.pipe_gap_top.ravel()
+        out = np.empty((self.num_envs, N_FEATURES), dtype=np.float32)
+        out[:, 0] = lut.y[self._yb]
+        out[:, 1] = lut.vel[self._code]
+        out[:, 2] = lut.dist[xb[n1]]
         g1, g2 = gap[n1], gap[n2]
-        out = np.empty((N_FEATURES, self.num_envs), dtype=np.float32)
-        out[0] = lut.y[self.y.astype(np.intp) + _Y_OFFSET]
-        out[1] = lut.vel[self.vel.astype(np.intp) - _VEL_MIN]
-        d1 = px[n1] - C.BIRD_X
-        d2 = px[n2] - C.BIRD_X
-        if normalize:
-            d1 = (d1 - OBS_CENTRE[2]) / OBS_HALF_RANGE[2]
-            d2 = (d2 - OBS_CENTRE[5]) / OBS_HALF_RANGE[5]
-        out[2] = d1
-        out[3] = lut.top[g1]
-        out[4] = lut.bottom[g1]
-        out[5] = d2
-        out[6] = lut.top[g2]
-        out[7] = lut.bottom[g2]
-        return np.ascontiguousarray(out.T)
+        out[:, 3] = lut.top[g1]
+        out[:, 4] = lut.bottom[g1]
+        out[:, 5] = lut.dist[xb[n2]]
+        out[:, 6] = lut.top[g2]
+        out[:, 7] = lut.bottom[g2]
+        return out
 
+
+_VEL_OF_CODE = T.vel_of_code()
 
 # Raw feature bounds (used for the observation space and the [-1, 1] scaling).
 RAW_LOW = np.array([-64.0, -9.0, -60.0, 25.0, 125.0, -60.0, 25.0, 125.0])
@@ -382,31 +363,28 @@ def feature_bounds(normalize: bool) -> tuple[np.ndarray, np.ndarray]:
     return RAW_LOW.astype(np.float32), RAW_HIGH.astype(np.float32)
 
 
-_Y_OFFSET = 128  # bird y is an integer in about [-20, 420]
-_Y_SIZE = 1024
-_VEL_MIN = -8
-
-
 @dataclass(frozen=True)
 class _FeatureTables:
-    y: np.ndarray
-    vel: np.ndarray
-    top: np.ndarray
-    bottom: np.ndarray
+    y: np.ndarray  # stored bird y -> feature 0
+    vel: np.ndarray  # state code -> feature 1
+    dist: np.ndarray  # pipe code -> features 2 and 5
+    top: np.ndarray  # gap top -> features 3 and 6
+    bottom: np.ndarray  # gap top -> features 4 and 7
 
 
 @lru_cache(maxsize=2)
 def _feature_tables(normalize: bool) -> _FeatureTables:
-    """float32 feature values of every integer y, velocity and gap top (see ``observation``)."""
-    ys = np.arange(_Y_SIZE, dtype=np.float64) - _Y_OFFSET
-    vels = np.arange(_VEL_MIN, int(C.MAX_DROP_SPEED) + 1, dtype=np.float64)
+    """float32 feature values of every stored integer (see ``FlappyEngine.observation``)."""
+    size = max(T.ROW, T.X_CODES)
+    raw = np.zeros((size, N_FEATURES))
+    raw[: T.ROW, 0] = np.arange(T.ROW) - T.Y_BIAS
+    raw[: T.N_CODES, 1] = _VEL_OF_CODE
+    raw[: T.X_CODES, 2] = T.pipe_positions() - C.BIRD_X
+    raw[: T.X_CODES, 5] = raw[: T.X_CODES, 2]
     tops = np.arange(C.PIPE_GAP_TOP_MAX + 1, dtype=np.float64)
-    raw = np.zeros((N_FEATURES, _Y_SIZE))
-    raw[0] = ys
-    raw[1, : vels.size] = vels
-    raw[3, : tops.size] = tops
-    raw[4, : tops.size] = tops + C.PIPE_GAP
-    table = normalize_features(raw.T).T if normalize else raw
-    table = table.astype(np.float32)
-    return _FeatureTables(y=table[0].copy(), vel=table[1, : vels.size].copy(),
-                          top=table[3, : tops.size].copy(), bottom=table[4, : tops.size].copy())
+    raw[: tops.size, 3] = raw[: tops.size, 6] = tops
+    raw[: tops.size, 4] = raw[: tops.size, 7] = tops + C.PIPE_GAP
+    table = (normalize_features(raw) if normalize else raw).astype(np.float32)
+    return _FeatureTables(y=table[: T.ROW, 0].copy(), vel=table[: T.N_CODES, 1].copy(),
+                          dist=table[: T.X_CODES, 2].copy(), top=table[: tops.size, 3].copy(),
+                          bottom=table[: tops.size, 4].copy())

@@ -67,23 +67,12 @@ class StepTable:
         dy_start: ``(152, frame_skip)``: y offset at the start of each frame (where PLE checks
             collisions), relative to the y at the start of the step.
         dy_after: ``(152, frame_skip)``: y offset after each frame's move.
-        vel_after: ``(152, frame_skip)``: velocity after each frame.
         code_after: ``(152, frame_skip)``: :func:`state_code` after each frame.
-        y_min: ``(152,)``: lowest ``dy_start`` of the step (the highest point on screen).
-        y_max: ``(152,)``: highest ``dy_start`` of the step.
-        dy_end, vel_end, code_end: ``(152,)``: the last column of the ``*_after`` tables,
-            contiguous for the fast path.
     """
 
     dy_start: np.ndarray
     dy_after: np.ndarray
-    vel_after: np.ndarray
     code_after: np.ndarray
-    y_min: np.ndarray
-    y_max: np.ndarray
-    dy_end: np.ndarray
-    vel_end: np.ndarray
-    code_end: np.ndarray
 
 
 @lru_cache(maxsize=8)
@@ -108,10 +97,4 @@ def step_table(frame_skip: int) -> StepTable:
                         vel_after[r, f] = vel
                         thrust_after[r, f] = thrust
                         flapped_after[r, f] = flapped
-    code_after = state_code(vel_after, thrust_after, flapped_after)
-    return StepTable(
-        dy_start, dy_after, vel_after, code_after,
-        y_min=dy_start.min(axis=1), y_max=dy_start.max(axis=1),
-        dy_end=dy_after[:, -1].copy(), vel_end=vel_after[:, -1].copy(),
-        code_end=code_after[:, -1].copy(),
-    )
+    return StepTable(dy_start, dy_after, state_code(vel_after, thrust_after, flapped_after))

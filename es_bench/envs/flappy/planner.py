@@ -62,7 +62,7 @@ def plan_episode(
     for _ in range(max_steps):
         k = len(state)
         batch = FlappyEngine(2 * k, frame_skip=frame_skip, gap_blocks=blocks)
-        _broadcast_pipes(template, batch)
+        batch.copy_pipes(template, 0, slice(None))
         both = np.concatenate([state, state])
         batch.set_bird_state(both[:, 0], both[:, 1], both[:, 2], both[:, 3])
         flap = np.repeat([False, True], k)
@@ -77,28 +77,9 @@ def plan_episode(
         parents.append(alive[first] % k)
         actions.append((alive[first] >= k).astype(np.int64))
         max_states = max(max_states, len(state))
-        _copy_pipes(batch, int(alive[0]), template)
+        # pipes are the same in every live row (dead rows stop updating), so copy a live one
+        template.copy_pipes(batch, int(alive[0]), 0)
     return Plan(seed, _backtrack(parents, actions), True, max_states)
-
-
-def _broadcast_pipes(src: FlappyEngine, dst: FlappyEngine) -> None:
-    dst.pipe_x[:] = src.pipe_x[0]
-    dst.pipe_gap_top[:] = src.pipe_gap_top[0]
-    dst._gap_buffer[:] = src._gap_buffer[0]
-    dst._gap_next[:] = src._gap_next[0]
-    dst._next_pipe[:] = src._next_pipe[0]
-    dst.score[:] = src.score[0]
-    dst.frames[:] = src.frames[0]
-
-
-def _copy_pipes(src: FlappyEngine, row: int, dst: FlappyEngine) -> None:
-    # pipes are the same in every live row (dead rows stop updating), so copy a live one
-    dst.pipe_x[0] = src.pipe_x[row]
-    dst.pipe_gap_top[0] = src.pipe_gap_top[row]
-    dst._gap_next[0] = src._gap_next[row]
-    dst._next_pipe[0] = src._next_pipe[row]
-    dst.score[0] = src.score[row]
-    dst.frames[0] = src.frames[row]
 
 
 def _backtrack(parents: list[np.ndarray], actions: list[np.ndarray]) -> list[int]:

@@ -21,6 +21,7 @@ from gymnasium.utils import seeding
 
 from es_bench.envs.flappy import constants as C
 from es_bench.envs.flappy.engine import FlappyEngine
+from es_bench.envs.flappy.tables import MAX_VECTOR_FRAME_SKIP
 from es_bench.envs.reference import ReferenceScores, add_reference, measured_random
 
 FLAPPY_ID = "FlappyBird-v0"
@@ -29,6 +30,9 @@ FLAPPY_ID = "FlappyBird-v0"
 @lru_cache(maxsize=32)
 def pipes_within(max_episode_steps: int = C.MAX_EPISODE_STEPS, frame_skip: int = C.FRAME_SKIP) -> int:
     """Number of pipes a bird that survives ``max_episode_steps`` agent steps passes."""
+    frames = max_episode_steps * frame_skip
+    if frame_skip > MAX_VECTOR_FRAME_SKIP:  # pipes do not depend on the bird: count frame by frame
+        frame_skip, max_episode_steps = 1, frames
     engine = FlappyEngine(1, frame_skip=frame_skip)
     engine.invincible = True
     engine.reset([0], [seeding.np_random(0)[0]])

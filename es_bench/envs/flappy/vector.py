@@ -19,6 +19,7 @@ from gymnasium.vector.utils import batch_space
 from es_bench.envs.flappy import constants as C
 from es_bench.envs.flappy.engine import FlappyEngine, feature_bounds
 from es_bench.envs.flappy.options import check_max_episode_steps, check_options
+from es_bench.envs.flappy.tables import MAX_VECTOR_FRAME_SKIP
 from es_bench.errors import bad_value
 
 
@@ -55,6 +56,11 @@ class FlappyBirdVectorEnv(VectorEnv):
             raise bad_value("render_mode", render_mode,
                             "the vector env does not render; render a scalar gym.make('FlappyBird-v0')")
         check_options(frame_skip, reward_scheme, None)
+        if frame_skip > MAX_VECTOR_FRAME_SKIP:
+            raise bad_value("frame_skip", frame_skip,
+                            f"the vector env supports at most {MAX_VECTOR_FRAME_SKIP} frames per step "
+                            "(a longer step can reach the pipe after the next one); use "
+                            "gym.make('FlappyBird-v0', frame_skip=...) for longer steps")
         check_max_episode_steps(max_episode_steps)
         try:
             autoreset_mode = AutoresetMode(autoreset_mode)
@@ -101,7 +107,7 @@ class FlappyBirdVectorEnv(VectorEnv):
 
     def _autoreset(self, indices: np.ndarray) -> None:
         self.engine.reset(indices)  # every sub-env has its generator after the first reset()
-        self._steps[indices] = 0
+        self._steps[indices] = 0  # (step() counts the step before it autoresets)
         self._needs_reset[indices] = False
 
     def _reset_envs(self, indices: np.ndarray, seeds: list[int | None]) -> None:
@@ -141,17 +147,19 @@ class FlappyBirdVectorEnv(VectorEnv):
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs,):
             raise ValueError(f"actions must have shape ({self.num_envs},), got {actions.shape}")
-        restarting = self._needs_reset.copy()
-        if restarting.any():
+        restarting = self._needs_reset
+        flap = actions == 1
+        self._steps += 1
+        if restarting.any():  # NEXT_STEP: these sub-envs start over and do not play this step
+            playing = ~restarting
             self._autoreset(np.flatnonzero(restarting))
-        flap = (actions == 1) & ~restarting
-        reward, terminated, _ = self.engine.step(flap, None if not restarting.any() else ~restarting)
-        self._steps += ~restarting
+            reward, terminated, _ = self.engine.step(flap, playing)
+        else:
+            reward, terminated, _ = self.engine.step(flap)
+        # the engine gives reward 0 and no termination to the sub-envs that did not play
         truncated = np.zeros(self.num_envs, dtype=bool)
         if self.max_episode_steps is not None:
-            truncated = (self._steps >= self.max_episode_steps) & ~terminated & ~restarting
-        reward = np.where(restarting, 0.0, reward)
-        terminated = terminated & ~restarting
+            truncated = self._steps >= self.max_episode_steps  # as TimeLimit: both flags may be set
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._needs_reset = done
