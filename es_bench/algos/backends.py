@@ -9,13 +9,24 @@ same update. Parameters never travel after the initial :meth:`Backend.sync`. Eve
 bit-for-bit the same results for the same seed, because each candidate's rollout depends only
 on its parameters and episode seed.
 
+The update needs the whole generation's noise (``P / 2`` vectors with antithetic sampling). On
+Linux the processes backend keeps it in shared memory (:class:`SharedNoise`): each worker writes
+the noise rows of its own candidates, which it builds anyway, and the master and every replica
+read the full matrix from there, so each noise vector is built once per generation, in
+parallel, instead of once by the master and once more by every replica (at population 1024 on
+Flappy Bird, about 35 ms each, most of a generation). Elsewhere, or when ``/dev/shm`` is too
+small, every process rebuilds the noise from the seeds as before; the numbers are the same.
+
 New backends (e.g. Ray) subclass :class:`Backend` and call :func:`register_backend`.
 """
 
 from __future__ import annotations
 
+import mmap
 import multiprocessing as mp
 import os
+import sys
+import tempfile
 import traceback
 import weakref
 from abc import ABC, abstractmethod
@@ -25,7 +36,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from es_bench.algos.batched import ForwardSpec, make_forward
-from es_bench.algos.es_core import Ask, OpenAIES
+from es_bench.algos.es_core import Ask, OpenAIES, noise_matrix
 from es_bench.algos.evaluation import EvalSettings, EvalTask, LockstepEvaluator, PopulationResult
 from es_bench.algos.lanes import EnvRecipe
 from es_bench.errors import EsBenchError, bad_value
@@ -71,7 +82,115 @@ def build_evaluator(setup: WorkerSetup, indices: np.ndarray) -> LockstepEvaluato
     """Build a lockstep evaluator for the candidates ``indices`` (a contiguous slice)."""
     lanes = setup.recipe.make_lanes(len(indices) * setup.settings.episodes_per_candidate)
     forward = make_forward(setup.forward_spec, setup.forward_kind, setup.device)
-    return LockstepEvaluator(lanes, forward, setup.settings, len(indices), int(indices[0]))
+    return LockstepEvaluator(
+        lanes, forward, setup.settings, len(indices), int(indices[0]), setup.population_size
+    )
+
+
+class SharedNoise:
+    """Two ``(num_noise, num_params)`` noise matrices in a shared-memory file (Linux ``/dev/shm``).
+
+    Generation ``g`` of a :class:`ProcessBackend` uses slot ``g % 2``: workers write their rows
+    while evaluating ``g`` and everyone reads the slot in the update of ``g``. Two slots suffice:
+    a worker starts writing generation ``g + 1`` only after the master has every result of ``g``,
+    which each replica sends after finishing the update of ``g - 1``, the last reader of the
+    other slot; the master reads slot ``g % 2`` before it sends the evaluation of ``g + 1``.
+
+    Args:
+        path: The file (``None`` once unlinked).
+        num_noise: Noise vectors per generation.
+        num_params: Parameters per vector.
+        dtype: Noise dtype (the optimiser's).
+        buffer: The writable mapping of the file.
+    """
+
+    def __init__(
+        self, path: str | None, num_noise: int, num_params: int, dtype: np.dtype, buffer: mmap.mmap
+    ) -> None:
+        self.path = path
+        self.shape = (int(num_noise), int(num_params))
+        self.dtype = np.dtype(dtype)
+        self._buffer = buffer
+
+    @staticmethod
+    def nbytes(num_noise: int, num_params: int, dtype: np.dtype) -> int:
+        """Size of the two slots in bytes."""
+        return 2 * int(num_noise) * int(num_params) * np.dtype(dtype).itemsize
+
+    @classmethod
+    def create(cls, num_noise: int, num_params: int, dtype: np.dtype) -> SharedNoise | None:
+        """Allocate the file in ``/dev/shm``; ``None`` where that is impossible (not Linux, full).
+
+        The space is reserved with ``posix_fallocate``, so a too-small ``/dev/shm`` (64 MiB in a
+        default Docker container) gives ``None`` here rather than a ``SIGBUS`` on first write.
+        """
+        if not sys.platform.startswith("linux") or not os.path.isdir("/dev/shm"):
+            return None
+        size = cls.nbytes(num_noise, num_params, dtype)
+        try:
+            fd, path = tempfile.mkstemp(prefix="es_bench_noise_", dir="/dev/shm")
+        except OSError:
+            return None
+        try:
+            os.posix_fallocate(fd, 0, size)
+            buffer = mmap.mmap(fd, size)
+        except OSError:
+            os.unlink(path)
+            return None
+        finally:
+            os.close(fd)
+        return cls(path, num_noise, num_params, dtype, buffer)
+
+    @classmethod
+    def attach(cls, spec: tuple[str, int, int, str]) -> SharedNoise:
+        """Map the file described by :meth:`spec` (in a worker)."""
+        path, num_noise, num_params, dtype = spec
+        with open(path, "r+b") as f:
+            buffer = mmap.mmap(f.fileno(), cls.nbytes(num_noise, num_params, np.dtype(dtype)))
+        return cls(path, num_noise, num_params, np.dtype(dtype), buffer)
+
+    def spec(self) -> tuple[str, int, int, str]:
+        """Picklable description for :meth:`attach`."""
+        if self.path is None:
+            raise EsBenchError("the shared noise file is unlinked already (internal error)")
+        return self.path, self.shape[0], self.shape[1], self.dtype.str
+
+    def fits(self, es: OpenAIES) -> bool:
+        """Whether the optimiser's noise has this shape and dtype."""
+        return (es.num_noise, es.num_params) == self.shape and es.dtype == self.dtype
+
+    def slot(self, index: int) -> np.ndarray:
+        """A writable ``(num_noise, num_params)`` view of slot ``index`` (0 or 1)."""
+        count = self.shape[0] * self.shape[1]
+        view = np.frombuffer(
+            self._buffer, self.dtype, count, offset=index * count * self.dtype.itemsize
+        )
+        return view.reshape(self.shape)
+
+    def unlink(self) -> None:
+        """Remove the file; existing mappings stay valid until their processes drop them."""
+        path, self.path = self.path, None
+        if path is not None:
+            try:
+                os.unlink(path)
+            except FileNotFoundError:
+                pass
+
+
+def _slice_noise(
+    es: OpenAIES, ask: Ask, indices: np.ndarray, shared: np.ndarray
+) -> np.ndarray:
+    """Build a worker's candidates, writing the noise rows it owns into ``shared``.
+
+    A worker owns the rows whose first candidate (``2r`` with antithetic sampling) is in its
+    slice, so every row is written by exactly one worker.
+    """
+    rows, _ = ask.noise_rows(indices)
+    unique, inverse = np.unique(rows, return_inverse=True)
+    eps = noise_matrix(ask.seeds[unique], es.num_params, es.dtype)
+    owned = 2 * unique >= indices[0] if ask.antithetic else slice(None)
+    shared[unique[owned]] = eps[owned]
+    return es.candidates(ask, indices, eps=eps[inverse])
 
 
 class Backend(ABC):
@@ -99,6 +218,13 @@ class Backend(ABC):
 
     def tell(self, ask: Ask, fitness: np.ndarray, learning_rate: float) -> None:  # noqa: B027
         """Apply the master's update to replicas (no-op for backends without replicas)."""
+
+    def shared_noise(self, ask: Ask) -> np.ndarray | None:
+        """The noise matrix of ``ask`` if the evaluation built it for the master, else ``None``.
+
+        The master passes it to :meth:`OpenAIES.tell` instead of rebuilding it from the seeds.
+        """
+        return None
 
     def close(self) -> None:  # noqa: B027
         """Release workers and environments."""
@@ -131,7 +257,12 @@ class SerialBackend(Backend):
         self.evaluator.close()
 
 
-def _worker_main(conn: Any, setup: WorkerSetup, indices: np.ndarray) -> None:
+def _worker_main(
+    conn: Any,
+    setup: WorkerSetup,
+    indices: np.ndarray,
+    noise_spec: tuple[str, int, int, str] | None = None,
+) -> None:
     """Worker loop: build lanes, then answer ``sync``/``evaluate``/``tell``/``close`` messages."""
     import es_bench  # noqa: F401  (registers es_bench envs in this process)
 
@@ -142,7 +273,10 @@ def _worker_main(conn: Any, setup: WorkerSetup, indices: np.ndarray) -> None:
     es: OpenAIES | None = None
     error: BaseException | None = None  # from a tell/sync, reported by the next evaluate
     setup_error: BaseException | None = None
+    shared: SharedNoise | None = None
     try:
+        if noise_spec is not None:
+            shared = SharedNoise.attach(noise_spec)
         evaluator = build_evaluator(setup, indices)
     except BaseException as exc:  # reported on every evaluate
         evaluator, setup_error = None, exc
@@ -162,17 +296,20 @@ def _worker_main(conn: Any, setup: WorkerSetup, indices: np.ndarray) -> None:
             if error is not None:
                 raise error
             if cmd == "tell":
-                ask, fitness, lr = payload
+                ask, fitness, lr, slot = payload
                 es.learning_rate = lr
-                es.tell(ask, fitness)
+                es.tell(ask, fitness, noise=None if slot is None else shared.slot(slot))
             elif cmd == "evaluate":
-                ask, task, fp = payload
+                ask, task, fp, slot = payload
                 if es.fingerprint() != fp:
                     raise EsBenchError(
                         "ES worker replica diverged from the master (internal error); "
                         "restart training or use backend='serial'"
                     )
-                params = es.candidates(ask, indices)
+                if slot is None:
+                    params = es.candidates(ask, indices)
+                else:
+                    params = _slice_noise(es, ask, indices, shared.slot(slot))
                 conn.send(("ok", evaluator.evaluate(params, task)))
         except BaseException as exc:
             error = exc
@@ -193,7 +330,9 @@ def _send_error(conn: Any, exc: BaseException) -> None:
         conn.send(("error", (EsBenchError(f"an ES worker failed: {exc!r}"), tb)))
 
 
-def _shutdown(procs: list[Any], conns: list[Any]) -> None:
+def _shutdown(procs: list[Any], conns: list[Any], shared: SharedNoise | None = None) -> None:
+    if shared is not None:
+        shared.unlink()
     for conn in conns:
         try:
             conn.send(("close", None))
@@ -249,16 +388,22 @@ class ProcessBackend(Backend):
         self.slices = [
             s for s in np.array_split(np.arange(setup.population_size), self.n_workers) if s.size
         ]
+        self._shared = SharedNoise.create(es.num_noise, es.num_params, es.dtype)
+        noise_spec = None if self._shared is None else self._shared.spec()
+        self._evaluations = 0
+        self._last: tuple[np.ndarray, int] | None = None  # seeds and slot of the last evaluation
         self._conns = []
         self._procs = []
+        self._finalizer = weakref.finalize(self, _shutdown, self._procs, self._conns, self._shared)
         for indices in self.slices:
             parent, child = ctx.Pipe()
-            proc = ctx.Process(target=_worker_main, args=(child, setup, indices), daemon=True)
+            proc = ctx.Process(
+                target=_worker_main, args=(child, setup, indices, noise_spec), daemon=True
+            )
             proc.start()
             child.close()
             self._conns.append(parent)
             self._procs.append(proc)
-        self._finalizer = weakref.finalize(self, _shutdown, self._procs, self._conns)
         self.sync(es)
 
     def sync(self, es: OpenAIES) -> None:
@@ -271,8 +416,13 @@ class ProcessBackend(Backend):
     def evaluate(self, ask: Ask, task: EvalTask) -> PopulationResult:
         """Ask every worker for its slice and join the results in candidate order."""
         fp = self.es.fingerprint()
+        slot = None
+        if self._shared is not None and self._shared.fits(self.es):
+            slot = self._evaluations % 2
+        self._evaluations += 1
+        self._last = None
         for conn in self._conns:
-            conn.send(("evaluate", (ask, task, fp)))
+            conn.send(("evaluate", (ask, task, fp, slot)))
         parts, failure = [], None
         for conn in self._conns:
             try:
@@ -291,11 +441,28 @@ class ProcessBackend(Backend):
             if isinstance(exc, EsBenchError):
                 raise exc
             raise EsBenchError(f"an ES worker failed: {exc!r}\n{tb}") from exc
+        if slot is not None:
+            self._last = (ask.seeds, slot)
+            # Every worker has mapped the file: remove its name now, so that nothing is left
+            # behind in /dev/shm even if this process is killed.
+            self._shared.unlink()
         return PopulationResult.concatenate(parts)
+
+    def _slot_of(self, ask: Ask) -> int | None:
+        """Shared-noise slot holding the complete noise of ``ask``, if any."""
+        if self._last is not None and np.array_equal(self._last[0], ask.seeds):
+            return self._last[1]
+        return None
+
+    def shared_noise(self, ask: Ask) -> np.ndarray | None:
+        """The noise of the last evaluated ``ask`` as the workers wrote it (``None`` if not shared)."""
+        slot = self._slot_of(ask)
+        return None if slot is None else self._shared.slot(slot)
 
     def tell(self, ask: Ask, fitness: np.ndarray, learning_rate: float) -> None:
         """Broadcast the fitness vector; each replica applies the same update."""
-        msg = ("tell", (ask, np.asarray(fitness, dtype=np.float64), float(learning_rate)))
+        fitness = np.asarray(fitness, dtype=np.float64)
+        msg = ("tell", (ask, fitness, float(learning_rate), self._slot_of(ask)))
         for conn in self._conns:
             conn.send(msg)
 
@@ -337,6 +504,7 @@ __all__ = [
     "Backend",
     "ProcessBackend",
     "SerialBackend",
+    "SharedNoise",
     "WorkerSetup",
     "available_cores",
     "backend_class",

@@ -12,12 +12,16 @@ stacked per-layer weights; then every env step costs one call for all candidates
 
 Each candidate's output depends only on its own parameters and observations (batched matmul
 computes candidate by candidate), so splitting a population across workers gives the same
-numbers as evaluating it in one batch.
+numbers as evaluating it in one batch. For the PyTorch forward on the CPU this needs two
+precautions, taken by :class:`TorchForward` (see :func:`_one_thread`): every call runs with one
+intra-op thread, and a single candidate is evaluated as a batch of two.
 """
 
 from __future__ import annotations
 
+import contextlib
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -329,8 +333,49 @@ class NumpyForward(BatchedForward):
         return self._execute(x, self._plan((n, 1), w, b))[:, 0, :].copy()
 
 
+@contextlib.contextmanager
+def _one_thread(th: Any) -> Iterator[None]:
+    """Run the enclosed PyTorch CPU work with one intra-op thread, then restore the count.
+
+    Why the CPU forward is pinned to one thread and never sees a batch of one (measured with
+    torch 2.13 / oneMKL 2024.2; ``tests/algos/test_batched.py`` checks it):
+
+    * ``bmm``/``baddbmm`` of a batch of one candidate go to MKL's plain ``sgemm``, larger
+      batches to ``sgemm_batch``; the two round differently for some shapes (e.g. the
+      matrix-vector products of a CNN evaluated on one episode per candidate), so a worker
+      whose slice holds one candidate would disagree with the serial batch.
+    * A multi-threaded ``sgemm`` splits long reductions between threads (the 1 x 3136 x 512
+      linear layer of NatureCNN on one episode differs in the last bits between 1 and 2
+      threads). Worker processes run one thread; the serial driver runs
+      ``torch.get_num_threads()`` threads (2 on a 2-core machine), and, unless it called
+      ``torch.set_num_threads``, with ``MKL_DYNAMIC`` on, under which MKL may change the number
+      of threads of a call at run time (MKL documents bitwise reproducibility only for a fixed
+      thread count with ``MKL_DYNAMIC`` off).
+
+    With one thread, ``sgemm_batch`` computes each candidate's product by itself with the same
+    kernel whatever the batch size and position, so every candidate's output is bit-for-bit
+    independent of the batch it is in and of the caller's thread settings. The serial backend
+    loses intra-op parallelism for CNNs; the processes backend is the way to use several cores.
+    Restoring the count with ``torch.set_num_threads`` also turns ``MKL_DYNAMIC`` off.
+    """
+    n = th.get_num_threads()
+    if n == 1:
+        yield
+        return
+    th.set_num_threads(1)
+    try:
+        yield
+    finally:
+        th.set_num_threads(n)
+
+
 class TorchForward(BatchedForward):
     """Batched forward in PyTorch: convolutions as ``unfold`` + ``baddbmm``, linear as ``baddbmm``.
+
+    On the CPU, every call runs with one intra-op thread and a single candidate (or a single
+    gathered lane) is evaluated as a batch of two identical rows, so each candidate's output is
+    bit-for-bit independent of the batch and of the caller's thread count (see
+    :func:`_one_thread`).
 
     Args:
         spec: The forward spec.
@@ -343,12 +388,24 @@ class TorchForward(BatchedForward):
         super().__init__(spec)
         self._th = th
         self.device = th.device(device)
+        self._cpu = self.device.type == "cpu"
+        self._pad = False  # one candidate, stored twice (CPU only)
         self._layers: list[Any] = []
+
+    def _threads(self) -> contextlib.AbstractContextManager[None]:
+        return _one_thread(self._th) if self._cpu else contextlib.nullcontext()
 
     def prepare(self, params: np.ndarray) -> None:
         """Slice the candidate matrix into stacked torch weights on :attr:`device`."""
-        th = self._th
         params = self._check(np.asarray(params, dtype=np.float32))
+        self._pad = self._cpu and params.shape[0] == 1
+        if self._pad:
+            params = np.concatenate([params, params])
+        with self._threads():
+            self._prepare(params)
+
+    def _prepare(self, params: np.ndarray) -> None:
+        th = self._th
         p = params.shape[0]
         flat = th.as_tensor(params, device=self.device)
         self._layers = []
@@ -430,30 +487,35 @@ class TorchForward(BatchedForward):
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Forward ``(P, E, *obs_shape)`` observations; returns a ``(P, E, output_dim)`` array."""
-        x = self._to_tensor(obs)
-        if not self.spec.has_conv:
-            x = x.reshape(x.shape[0], x.shape[1], -1)
-        with self._th.no_grad():
-            out = self._forward_tensor(x, self._layers)
-        return out.cpu().numpy()
+        if self._pad:
+            obs = np.concatenate([obs, obs])
+        with self._threads(), self._th.no_grad():
+            x = self._to_tensor(obs)
+            if not self.spec.has_conv:
+                x = x.reshape(x.shape[0], x.shape[1], -1)
+            out = self._forward_tensor(x, self._layers).cpu().numpy()
+        return out[:1] if self._pad else out
 
     def _gathered(self, obs: np.ndarray, candidate: np.ndarray) -> np.ndarray:
-        idx = self._th.as_tensor(candidate, device=self.device)
-        layers = []
-        for layer in self._layers:
-            if layer[0] in ("linear", "conv"):
-                w = layer[1][idx]
-                b = None if layer[2] is None else layer[2][idx]
-                layers.append((layer[0], w, b, *layer[3:]))
-            else:
-                layers.append(layer)
-        x = self._to_tensor(obs)
-        x = x.reshape(x.shape[0], 1, *x.shape[1:])
-        if not self.spec.has_conv:
-            x = x.reshape(x.shape[0], 1, -1)
-        with self._th.no_grad():
-            out = self._forward_tensor(x, layers)
-        return out[:, 0, :].cpu().numpy()
+        single = self._cpu and candidate.shape[0] == 1
+        if single:  # a batch of one would take another MKL kernel (see _one_thread)
+            obs, candidate = np.concatenate([obs, obs]), np.concatenate([candidate, candidate])
+        with self._threads(), self._th.no_grad():
+            idx = self._th.as_tensor(candidate, device=self.device)
+            layers = []
+            for layer in self._layers:
+                if layer[0] in ("linear", "conv"):
+                    w = layer[1][idx]
+                    b = None if layer[2] is None else layer[2][idx]
+                    layers.append((layer[0], w, b, *layer[3:]))
+                else:
+                    layers.append(layer)
+            x = self._to_tensor(obs)
+            x = x.reshape(x.shape[0], 1, *x.shape[1:])
+            if not self.spec.has_conv:
+                x = x.reshape(x.shape[0], 1, -1)
+            out = self._forward_tensor(x, layers)[:, 0, :].cpu().numpy()
+        return out[:1] if single else out
 
 
 def make_forward(spec: ForwardSpec, kind: str = "auto", device: Any = "cpu") -> BatchedForward:

@@ -480,7 +480,7 @@ class ESAlgo(BaseAlgorithm):
         lr = float(self.lr_schedule(self._current_progress_remaining))
         es.learning_rate = lr
         fitness = result.fitness
-        stats = es.tell(ask, fitness)
+        stats = es.tell(ask, fitness, noise=backend.shared_noise(ask))
         backend.tell(ask, fitness, lr)
         if backend.has_replicas:
             self._backend_fp = es.fingerprint()

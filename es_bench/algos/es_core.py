@@ -137,6 +137,13 @@ class Ask:
             return candidate // 2, (1.0 if candidate % 2 == 0 else -1.0)
         return candidate, 1.0
 
+    def noise_rows(self, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised :meth:`noise_index`: int64 rows and float64 signs of candidates ``indices``."""
+        idx = np.asarray(indices, dtype=np.int64)
+        if self.antithetic:
+            return idx // 2, np.where(idx % 2 == 0, 1.0, -1.0)
+        return idx, np.ones(idx.size)
+
 
 @dataclass(frozen=True)
 class TellStats:
@@ -297,50 +304,64 @@ class OpenAIES:
         self._cache = (ask.seeds.copy(), eps)
         return eps
 
-    def candidates(self, ask: Ask, indices: np.ndarray | range | None = None) -> np.ndarray:
+    def candidates(
+        self,
+        ask: Ask,
+        indices: np.ndarray | range | None = None,
+        eps: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Build candidate parameter vectors ``theta + sign * sigma * eps``.
 
         Args:
             ask: The generation's seeds.
             indices: Candidate indices to build (default: all, in order). A worker builds only
                 its slice; the values are identical to the full build.
+            eps: The candidates' noise vectors (row ``i`` for candidate ``indices[i]``) when the
+                caller has built them already; default: the cached noise of ``ask``, else
+                rebuilt from the seeds.
 
         Returns:
             Array of shape ``(len(indices), num_params)`` and dtype :attr:`dtype`.
         """
         if indices is None:
-            self.noise(ask)  # the full population: build (and cache) every noise vector once
+            if eps is None:
+                self.noise(ask)  # the full population: build (and cache) every noise vector once
             indices = np.arange(ask.population_size)
         idx = np.asarray(indices, dtype=np.int64)
         if idx.size and (idx.min() < 0 or idx.max() >= ask.population_size):
             raise bad_value("indices", idx.tolist(), f"use indices in [0, {ask.population_size})")
         sigma = self.dtype.type(self.sigma)
-        if ask.antithetic:
-            rows = idx // 2
-            signs = np.where(idx % 2 == 0, 1, -1).astype(self.dtype)
-        else:
-            rows = idx
-            signs = np.ones(idx.size, dtype=self.dtype)
-        if self._cache is not None and np.array_equal(self._cache[0], ask.seeds):
+        rows, signs = ask.noise_rows(idx)
+        signs = signs.astype(self.dtype)
+        if eps is not None:
+            if eps.shape != (idx.size, self.num_params) or eps.dtype != self.dtype:
+                raise bad_value(
+                    "eps", f"{eps.dtype} array of shape {eps.shape}",
+                    f"use {self.dtype} of shape ({idx.size}, {self.num_params})",
+                )
+        elif self._cache is not None and np.array_equal(self._cache[0], ask.seeds):
             eps = self._cache[1][rows]
         else:
             unique, inverse = np.unique(rows, return_inverse=True)
             eps = noise_matrix(ask.seeds[unique], self.num_params, self.dtype)[inverse]
         return self.theta[None, :] + (signs * sigma)[:, None] * eps
 
-    def tell(self, ask: Ask, fitness: np.ndarray) -> TellStats:
+    def tell(self, ask: Ask, fitness: np.ndarray, noise: np.ndarray | None = None) -> TellStats:
         """Update theta from the fitness of the candidates of ``ask``.
 
         Args:
             ask: The :class:`Ask` the fitness belongs to.
             fitness: One value per candidate, in candidate order (higher is better when
                 :attr:`maximize`).
+            noise: The ``(num_noise, num_params)`` noise matrix of ``ask`` when it was built
+                elsewhere (the processes backend's workers share theirs); default: the cached
+                noise, else rebuilt from the seeds. It is read, never kept.
 
         Returns:
             Diagnostics of the update.
 
         Raises:
-            ConfigError: If ``fitness`` has the wrong length.
+            ConfigError: If ``fitness`` or ``noise`` has the wrong shape.
             NonFiniteReturnError: If a fitness value is NaN or infinite (theta is unchanged).
         """
         f = np.asarray(fitness, dtype=np.float64).ravel()
@@ -354,11 +375,18 @@ class OpenAIES:
                 f"fitness of candidate {int(bad[0])} (generation {ask.generation}) is {f[bad[0]]}; "
                 "ES refuses to update on NaN/inf returns: check the environment's rewards"
             )
+        if noise is not None and (
+            noise.shape != (ask.seeds.size, self.num_params) or noise.dtype != self.dtype
+        ):
+            raise bad_value(
+                "noise", f"{noise.dtype} array of shape {noise.shape}",
+                f"use {self.dtype} of shape ({ask.seeds.size}, {self.num_params})",
+            )
         signed = f if self.maximize else -f
         weights = shape_fitness(signed, self.fitness_shaping)
         if ask.antithetic:
             weights = weights[0::2] - weights[1::2]
-        eps = self.noise(ask)
+        eps = self.noise(ask) if noise is None else noise
         grad = _weighted_sum(weights.astype(self.dtype), eps) / self.dtype.type(
             ask.population_size * self.sigma
         )

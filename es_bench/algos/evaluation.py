@@ -177,18 +177,37 @@ class ObsNormalizer:
         return out
 
 
+def moments_chunk(num_lanes: int, obs_shape: tuple[int, ...]) -> int:
+    """Steps :class:`ObsMoments` buffers before reducing: about 2**21 values, 16 to 256 steps.
+
+    Args:
+        num_lanes: Lanes of the *whole population* (``population_size * episodes``), not of one
+            worker's slice: a lane's sums are accumulated chunk by chunk, so every process
+            evaluating part of a population must use the same chunk length to get the same
+            bits.
+        obs_shape: Shape of one observation.
+    """
+    dim = int(np.prod(obs_shape)) if obs_shape else 1
+    return int(np.clip(2**21 // max(1, num_lanes * dim), 16, 256))
+
+
 class ObsMoments:
     """Per-lane sums of observations (and squares) over each lane's running steps.
 
     Observations are buffered in chunks and reduced along time with NumPy, so the cost per step
-    is one copy; each lane's sums depend only on that lane's observations.
+    is one copy; each lane's sums depend only on that lane's observations and on ``chunk``.
+
+    Args:
+        num_lanes: Number of lanes.
+        obs_shape: Shape of one observation.
+        chunk: Steps per chunk (default: :func:`moments_chunk` of ``num_lanes``).
     """
 
     def __init__(self, num_lanes: int, obs_shape: tuple[int, ...], chunk: int | None = None) -> None:
         self.dim = int(np.prod(obs_shape)) if obs_shape else 1
         self.num_lanes = num_lanes
         if chunk is None:
-            chunk = int(np.clip(2**21 // max(1, num_lanes * self.dim), 16, 256))
+            chunk = moments_chunk(num_lanes, obs_shape)
         self.chunk = chunk
         self._buf = np.empty((chunk, num_lanes, self.dim), dtype=np.float64)
         self._mask = np.zeros((chunk, num_lanes, 1), dtype=bool)
@@ -226,6 +245,9 @@ class LockstepEvaluator:
         settings: Evaluation settings.
         population_size: Number of candidates this evaluator handles.
         candidate_offset: Global index of its first candidate (for error messages).
+        total_population: Candidates of the whole population this evaluator has a slice of
+            (default: ``population_size``); sets the observation-moment chunk length
+            (:func:`moments_chunk`), so that slices give the serial evaluator's bits.
     """
 
     def __init__(
@@ -235,6 +257,7 @@ class LockstepEvaluator:
         settings: EvalSettings,
         population_size: int,
         candidate_offset: int = 0,
+        total_population: int | None = None,
     ) -> None:
         e = settings.episodes_per_candidate
         if lanes.num_lanes != population_size * e:
@@ -250,6 +273,8 @@ class LockstepEvaluator:
         self.candidate_offset = candidate_offset
         self.head = ActionHead(lanes.action_space)
         self.obs_shape = tuple(lanes.observation_space.shape)
+        total = population_size if total_population is None else total_population
+        self.moments_chunk = moments_chunk(total * e, self.obs_shape)
 
     def evaluate(self, params: np.ndarray, task: EvalTask) -> PopulationResult:
         """Run one episode per lane with the candidates ``params`` (``(P, num_params)``).
@@ -268,7 +293,7 @@ class LockstepEvaluator:
         norm = None
         if st.normalize_obs:
             norm = ObsNormalizer(task.obs_mean, task.obs_var, st.obs_norm_epsilon, st.clip_obs)
-        moments = ObsMoments(n, self.obs_shape) if st.collect_obs_stats else None
+        moments = ObsMoments(n, self.obs_shape, self.moments_chunk) if st.collect_obs_stats else None
 
         returns = np.zeros(n, dtype=np.float64)
         lengths = np.zeros(n, dtype=np.int64)
@@ -415,4 +440,5 @@ __all__ = [
     "ObsNormalizer",
     "PopulationResult",
     "VecEnvEvaluator",
+    "moments_chunk",
 ]

@@ -40,6 +40,47 @@ def test_serial_and_processes_agree_bit_for_bit(env_id):
         procs.close()
 
 
+@pytest.mark.parametrize("shared", [True, False], ids=["shared-noise", "rebuilt-noise"])
+@pytest.mark.parametrize(("population", "workers", "antithetic"),
+                         [(10, 3, True), (5, 2, False)], ids=["pair-across-workers", "plain"])
+def test_processes_noise_sharing_keeps_results_bit_for_bit(monkeypatch, population, workers,
+                                                          antithetic, shared):
+    # 10 on 3 workers: slices 0-3, 4-6, 7-9, so the antithetic pair (6, 7) spans two workers.
+    from es_bench.algos import backends
+
+    if not shared:  # as on a machine without /dev/shm (or with too little of it)
+        monkeypatch.setattr(backends.SharedNoise, "create", classmethod(lambda *a: None))
+    kw = dict(population_size=population, sigma=0.1, learning_rate=0.05, seed=3,
+              antithetic=antithetic)
+    serial = ESAlgo("MlpPolicy", "CartPole-v1", backend="serial", **kw)
+    procs = ESAlgo("MlpPolicy", "CartPole-v1", backend="processes", n_workers=workers, **kw)
+    asks, ask = [], procs.es.ask
+    procs.es.ask = lambda: asks.append(ask()) or asks[-1]
+    try:
+        for m in (serial, procs):
+            m.learn(10**9, callback=lambda _l, _g, m=m: m._n_updates < 4)
+        backend = procs._backend
+        assert (backend._shared is not None) == shared
+        if shared:  # the workers' rows make up the whole noise matrix of the last generation
+            np.testing.assert_array_equal(backend.shared_noise(asks[-1]), procs.es.noise(asks[-1]))
+        else:
+            assert backend.shared_noise(asks[-1]) is None
+        assert_same(snapshot(serial), snapshot(procs))
+    finally:
+        procs.close()
+
+
+def test_shared_noise_file_is_removed():
+    import glob
+
+    before = set(glob.glob("/dev/shm/es_bench_noise_*"))
+    model = ESAlgo("MlpPolicy", "CartPole-v1", population_size=4, seed=0, backend="processes",
+                   n_workers=2)
+    model.learn(1)
+    model.close()
+    assert set(glob.glob("/dev/shm/es_bench_noise_*")) <= before
+
+
 def test_replicas_resync_after_parameters_change_outside_learn():
     models = [train("CartPole-v1", b, calls=1) for b in ("serial", "processes")]
     for m in models:
@@ -105,16 +146,23 @@ def test_backends_are_pluggable():
     np.testing.assert_array_equal(model.get_flat_params(), reference.get_flat_params())
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known issue: passes alone, but once failed inside a full CI run on a loaded 2-core "
-    "machine (last-bit differences between the serial and processes CNN runs); cause not found yet",
+@pytest.mark.parametrize(
+    ("env_id", "population", "workers", "episodes", "shaping"),
+    [("es_bench_test/TinyImage-v0", 4, 2, 2, "centered_rank"),
+     ("es_bench_test/TinyImageBox-v0", 4, 2, 2, "none"),
+     ("es_bench_test/TinyImageBox-v0", 4, 4, 1, "none")],
+    ids=["discrete", "continuous", "continuous-one-candidate-per-worker"],
 )
-def test_cnn_policy_serial_and_processes_agree_bit_for_bit():
-    kw = dict(population_size=4, seed=0, episodes_per_candidate=2,
+def test_cnn_policy_serial_and_processes_agree_bit_for_bit(env_id, population, workers, episodes,
+                                                           shaping):
+    # The continuous cases feed every output's last bit into the update (raw-return weights);
+    # the last one gives each worker a single candidate, where PyTorch's batch-of-one matmul
+    # used to round differently from the serial batch (see batched._one_thread).
+    kw = dict(population_size=population, seed=0, episodes_per_candidate=episodes,
+              fitness_shaping=shaping,
               policy_kwargs={"features_extractor_kwargs": {"features_dim": 16}})
-    serial = ESAlgo("CnnPolicy", "es_bench_test/TinyImage-v0", backend="serial", **kw)
-    procs = ESAlgo("CnnPolicy", "es_bench_test/TinyImage-v0", backend="processes", n_workers=2, **kw)
+    serial = ESAlgo("CnnPolicy", env_id, backend="serial", **kw)
+    procs = ESAlgo("CnnPolicy", env_id, backend="processes", n_workers=workers, **kw)
     try:
         for m in (serial, procs):
             m.learn(10**9, callback=lambda _l, _g, m=m: m._n_updates < 3)

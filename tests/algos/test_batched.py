@@ -97,6 +97,59 @@ def test_cnn_forward_matches_the_torch_policy_and_scales_images():
     np.testing.assert_array_equal(out[1:], part(obs[1:]))
 
 
+def _splits(p: int) -> list[list[int]]:
+    """Ways a backend may cut ``p`` candidates into contiguous slices (serial: one slice)."""
+    return [[p], [p // 2, p - p // 2], [1, p - 1], [1] * p]
+
+
+@pytest.mark.parametrize(
+    ("obs_shape", "features_dim", "episodes"),
+    [((1, 36, 36), 16, 1), ((1, 36, 36), 16, 2), ((4, 84, 84), 512, 1)],
+    ids=["tiny-E1", "tiny-E2", "atari-E1"],
+)
+def test_cnn_forward_of_a_candidate_ignores_its_batch_and_the_thread_count(
+    obs_shape, features_dim, episodes
+):
+    # The serial backend runs the whole population in the caller's torch thread settings (2 on
+    # a 2-core machine); a worker runs its slice, possibly a single candidate, with 1 thread.
+    # MKL's batch-of-one sgemm and multi-threaded sgemm round differently from the 1-thread
+    # sgemm_batch, so without TorchForward's precautions (one thread, no batch of one) these
+    # differ in the last bits: tiny-E1 in every split with a one-candidate slice, with 1 or 2
+    # threads; atari-E1 in those splits with 2 threads.
+    pol = CnnPolicy(spaces.Box(0, 255, obs_shape, np.uint8), spaces.Discrete(4),
+                    features_extractor_kwargs={"features_dim": features_dim})
+    params = population(pol, 4, scale=0.05)
+    obs = np.random.default_rng(5).integers(0, 256, (4, episodes, *obs_shape)).astype(np.uint8)
+    spec = spec_from_policy(pol)
+    caller_threads = th.get_num_threads()
+    outputs = {}
+    try:
+        for threads in (1, 2):
+            th.set_num_threads(threads)
+            for split in _splits(4):
+                parts, start = [], 0
+                for size in split:
+                    fwd = TorchForward(spec)
+                    fwd.prepare(params[start : start + size])
+                    parts.append(fwd(obs[start : start + size]))
+                    start += size
+                outputs[(threads, tuple(split))] = np.concatenate(parts)
+                assert th.get_num_threads() == threads  # the caller's setting is restored
+            if episodes == 1:  # gathered lanes: one observation per candidate, as here
+                fwd = TorchForward(spec)
+                fwd.prepare(params)
+                lanes = obs[:, 0]
+                outputs[(threads, "gathered, one lane per call")] = np.stack(
+                    [fwd.gathered(lanes[[c]], np.array([c])) for c in range(4)]
+                )
+                outputs[(threads, "gathered, all lanes")] = fwd.gathered(lanes, np.arange(4))[:, None]
+    finally:
+        th.set_num_threads(caller_threads)
+    reference_out = outputs[(1, (4,))]
+    for key, out in outputs.items():
+        np.testing.assert_array_equal(out, reference_out, err_msg=f"{key}")
+
+
 def test_unsupported_modules_are_rejected():
     pol = MlpPolicy(OBS, spaces.Discrete(2), activation_fn=nn.GELU)
     with pytest.raises(ConfigError, match="batched ES forward supports"):

@@ -7,6 +7,7 @@ from es_bench.algos.es_core import (
     OpenAIES,
     centered_ranks,
     noise_from_seed,
+    noise_matrix,
     shape_fitness,
     zscore,
 )
@@ -113,6 +114,26 @@ def test_replica_applying_same_tell_stays_identical():
         replica.tell(ask, fit)
     np.testing.assert_array_equal(master.theta, replica.theta)
     assert master.fingerprint() == replica.fingerprint()
+
+
+@pytest.mark.parametrize("antithetic", [True, False])
+def test_noise_built_elsewhere_gives_the_same_candidates_and_update(antithetic):
+    # What the processes backend's workers do: build their rows, share them for the update.
+    master, replica = make(antithetic=antithetic), make(antithetic=antithetic)
+    for _ in range(3):
+        ask, _ = master.ask(), replica.ask()
+        eps = noise_matrix(ask.seeds, master.num_params)
+        rows, _ = ask.noise_rows(np.arange(3, 7))
+        np.testing.assert_array_equal(replica.candidates(ask, range(3, 7), eps=eps[rows]),
+                                      master.candidates(ask)[3:7])
+        fit = [sphere(c) for c in master.candidates(ask)]
+        master.tell(ask, fit)
+        replica.tell(ask, fit, noise=eps)
+        assert replica.fingerprint() == master.fingerprint()
+    with pytest.raises(ConfigError, match="invalid noise"):
+        replica.tell(ask, fit, noise=eps[:-1])
+    with pytest.raises(ConfigError, match="invalid eps"):
+        replica.candidates(ask, [0, 1], eps=eps[:1])
 
 
 def test_without_antithetic_odd_population_allowed():

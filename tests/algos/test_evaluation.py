@@ -14,6 +14,7 @@ from es_bench.algos.evaluation import (
     ObsNormalizer,
     PopulationResult,
     VecEnvEvaluator,
+    moments_chunk,
 )
 from es_bench.algos.lanes import SyncLanes, recipe_for
 from es_bench.algos.policies import MlpPolicy
@@ -125,6 +126,43 @@ def test_slices_give_identical_results_to_the_full_population(env_id):
     np.testing.assert_array_equal(full.obs_sumsq, joined.obs_sumsq)
     for a, b in zip(full.obs_moments(), joined.obs_moments(), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_obs_moments_of_a_slice_match_the_population_with_the_population_chunk():
+    # A lane's sums are accumulated chunk by chunk, so a worker holding half of the lanes must
+    # use the chunk length of the whole population: with its own (longer) chunk the sums of 1024
+    # lanes x 17 dims round differently from the serial evaluator's.
+    rng = np.random.default_rng(0)
+    steps, lanes, dim = 300, 1024, 17
+    obs = rng.standard_normal((steps, lanes, dim))
+    chunk = moments_chunk(lanes, (dim,))
+    assert chunk < moments_chunk(lanes // 2, (dim,))
+    full, half, own = (ObsMoments(lanes, (dim,)), ObsMoments(lanes // 2, (dim,), chunk),
+                       ObsMoments(lanes // 2, (dim,)))
+    for t in range(steps):
+        active = rng.random(lanes) < 0.9
+        full.push(obs[t], active)
+        half.push(obs[t, : lanes // 2], active[: lanes // 2])
+        own.push(obs[t, : lanes // 2], active[: lanes // 2])
+    for m in (full, half, own):
+        m.flush()
+    np.testing.assert_array_equal(half.sum, full.sum[: lanes // 2])
+    np.testing.assert_array_equal(half.sumsq, full.sumsq[: lanes // 2])
+    assert not np.array_equal(own.sum, full.sum[: lanes // 2])  # why slices need the chunk
+
+
+def test_worker_slices_use_the_population_moments_chunk():
+    from es_bench.algos.backends import WorkerSetup, build_evaluator
+
+    pol, _ = make_population("Pendulum-v1", 2)
+    settings = EvalSettings(episodes_per_candidate=2, normalize_obs=True, collect_obs_stats=True)
+    setup = WorkerSetup(recipe_for("Pendulum-v1"), spec_from_policy(pol), "auto", "cpu", settings,
+                        population_size=3000)
+    part = build_evaluator(setup, np.arange(1500, 1501))  # the serial one: np.arange(3000)
+    try:
+        assert part.moments_chunk == moments_chunk(6000, (3,)) < moments_chunk(2, (3,))
+    finally:
+        part.close()
 
 
 def test_obs_moments_match_direct_computation():
