@@ -36,8 +36,16 @@ def package_versions() -> dict[str, str | None]:
     return out
 
 
+SOURCE_PATHS = ("es_bench", "pyproject.toml")  # what a run's results depend on
+
+
 def git_info(path: Path | None = None) -> dict[str, Any]:
-    """Commit of the es_bench source tree and whether it had uncommitted changes."""
+    """Commit of the es_bench source tree and whether its code had uncommitted changes.
+
+    Only :data:`SOURCE_PATHS` count: a run directory, docs or leaderboards inside the checkout
+    (``es-bench run ... --out leaderboards/stores/...`` writes to tracked files) do not make the
+    code that produced the results dirty.
+    """
     root = path or Path(__file__).resolve().parents[2]
 
     def git(*args: str) -> str | None:
@@ -50,7 +58,8 @@ def git_info(path: Path | None = None) -> dict[str, Any]:
         return res.stdout.strip() if res.returncode == 0 else None
 
     commit = git("rev-parse", "HEAD")
-    status = git("status", "--porcelain", "--untracked-files=no") if commit else None
+    status = (git("status", "--porcelain", "--untracked-files=no", "--", *SOURCE_PATHS)
+              if commit else None)
     return {"commit": commit, "dirty": bool(status) if status is not None else None}
 
 
