@@ -42,6 +42,10 @@ from es_bench.errors import NonFiniteReturnError, bad_value
 FITNESS_SHAPINGS = ("centered_rank", "zscore", "none")
 OPTIMIZERS = ("adam", "sgd")
 _SEED_HIGH = 2**63 - 1
+# the constructor arguments a state_dict stores (besides the parameters and dtype)
+_HYPERPARAMETERS = ("sigma", "learning_rate", "population_size", "antithetic", "fitness_shaping",
+                    "optimizer", "momentum", "beta1", "beta2", "epsilon", "weight_decay",
+                    "maximize", "seed")
 
 
 def centered_ranks(fitness: np.ndarray) -> np.ndarray:
@@ -475,9 +479,7 @@ class OpenAIES:
                 f"state for {cfg.get('num_params')} parameters",
                 f"this optimiser has {self.num_params} parameters",
             )
-        for key in ("sigma", "learning_rate", "population_size", "antithetic", "fitness_shaping",
-                    "optimizer", "momentum", "beta1", "beta2", "epsilon", "weight_decay",
-                    "maximize", "seed"):  # fmt: skip
+        for key in _HYPERPARAMETERS:
             setattr(self, key, cfg[key])
         self.dtype = np.dtype(cfg["dtype"])
         self.theta = np.array(state["theta"], dtype=self.dtype, copy=True)
@@ -493,19 +495,7 @@ class OpenAIES:
         """Return the hyperparameters as a dict (the ``config`` entry of :meth:`state_dict`)."""
         return {
             "num_params": self.num_params,
-            "sigma": self.sigma,
-            "learning_rate": self.learning_rate,
-            "population_size": self.population_size,
-            "antithetic": self.antithetic,
-            "fitness_shaping": self.fitness_shaping,
-            "optimizer": self.optimizer,
-            "momentum": self.momentum,
-            "beta1": self.beta1,
-            "beta2": self.beta2,
-            "epsilon": self.epsilon,
-            "weight_decay": self.weight_decay,
-            "maximize": self.maximize,
-            "seed": self.seed,
+            **{key: getattr(self, key) for key in _HYPERPARAMETERS},
             "dtype": self.dtype.str,
         }
 
@@ -513,23 +503,8 @@ class OpenAIES:
     def from_state_dict(cls, state: dict[str, Any]) -> OpenAIES:
         """Build an optimiser from a :meth:`state_dict` (used by worker replicas)."""
         cfg = dict(state["config"])
-        es = cls(
-            np.asarray(state["theta"]),
-            sigma=cfg["sigma"],
-            learning_rate=cfg["learning_rate"],
-            population_size=cfg["population_size"],
-            antithetic=cfg["antithetic"],
-            fitness_shaping=cfg["fitness_shaping"],
-            optimizer=cfg["optimizer"],
-            momentum=cfg["momentum"],
-            beta1=cfg["beta1"],
-            beta2=cfg["beta2"],
-            epsilon=cfg["epsilon"],
-            weight_decay=cfg["weight_decay"],
-            maximize=cfg["maximize"],
-            seed=cfg["seed"],
-            dtype=np.dtype(cfg["dtype"]),
-        )
+        es = cls(np.asarray(state["theta"]), **{key: cfg[key] for key in _HYPERPARAMETERS},
+                 dtype=np.dtype(cfg["dtype"]))
         es.load_state_dict(state)
         return es
 

@@ -122,7 +122,7 @@ def step_tables(frame_skip: int) -> StepTables:
 def pipe_positions() -> np.ndarray:
     """Pipe code -> the exact float x the game gives (``float64``, shape ``(X_CODES,)``).
 
-    Codes ``10k + X_BIAS`` are the integers ``4k``; codes ``10k + 4 + X_BIAS`` are the values that
+    Codes ``10k + X_BIAS`` are the integers ``4k``; codes ``10k + 4 + X_BIAS`` up to 397.6 are the values that
     PLE's repeated ``x -= 4`` gives from 397.6 (exact above x = 2, rounded below it). Other codes
     are never produced by the game and hold ``(code - X_BIAS) / 2.5``.
     """
@@ -135,11 +135,6 @@ def pipe_positions() -> np.ndarray:
         x[code] = value
         value -= C.PIPE_SPEED
         code -= 10
-    value, code = C.PIPE_RECYCLE_X, RECYCLE_CODE
-    while code + 10 < X_CODES:  # codes above 397.6 are never reached; fill them consistently
-        value += C.PIPE_SPEED
-        code += 10
-        x[code] = value
     return x
 
 
