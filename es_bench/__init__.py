@@ -3,16 +3,24 @@
 Importing this package registers every es_bench environment with Gymnasium
 (``FlappyBird-v0``, ``es_bench/Breakout-v0``, ``es_bench/BreakoutRAM-v0``,
 ``es_bench/HalfCheetah-v0``, ``es_bench/Hopper-v0``, ``es_bench/Walker2d-v0``).
+
+Gymnasium is a dependency of the package, but the NumPy ES core (``es_bench.algos.es_core``)
+is usable on its own (e.g. vendored into a worker image with NumPy only): importing it runs
+this file, so registration is skipped, not failed, when Gymnasium cannot be imported.
 """
 
 from __future__ import annotations
 
-from es_bench.envs.registration import register_envs
+import importlib.util
+
 from es_bench.errors import ConfigError, EsBenchError, MissingDependencyError
 
 __version__ = "0.1.0"
 
-register_envs()
+if importlib.util.find_spec("gymnasium") is not None:
+    from es_bench.envs.registration import register_envs
+
+    register_envs()
 
 __all__ = ["ConfigError", "EsBenchError", "MissingDependencyError", "__version__"]
 

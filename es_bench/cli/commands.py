@@ -1,0 +1,118 @@
+"""What each ``es-bench`` subcommand does (the CLI in :mod:`es_bench.cli` only parses arguments).
+
+Each function prints its output and returns the process exit code: 0 success, 1 some runs
+failed (their errors are in the summary; rerunning retries them); user errors are raised as
+:class:`~es_bench.errors.EsBenchError` for the CLI to print as one line (exit code 2).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import TextIO
+
+from es_bench.envs.reference import all_reference_scores
+from es_bench.errors import EsBenchError
+from es_bench.protocols.execution.runner import plan_protocol, run_protocol
+from es_bench.protocols.results.formatting import text_table
+from es_bench.protocols.store import Store
+from es_bench.protocols.study.loader import load_protocol
+
+# The results modules (summary tables, report, leaderboard) import SciPy and matplotlib, about
+# 2 s of start-up: they are imported by the subcommands that print results, so that
+# `es-bench validate` and `es-bench envs` answer at once.
+
+
+def _write_report(run_dir: Path, out: TextIO) -> bool:
+    """Write the plots and the markdown report; False if that failed (the results are safe)."""
+    from es_bench.protocols.results.report import write_report
+
+    try:
+        path = write_report(run_dir)
+    except EsBenchError:
+        raise
+    except Exception as exc:  # a report bug must not hide that the results are safe
+        message = " ".join(f"{type(exc).__name__}: {exc}".split())
+        print(
+            f"es-bench: report failed ({message}); the results are safe in {run_dir}; "
+            f"retry with `es-bench report {run_dir}`",
+            file=sys.stderr,
+        )
+        return False
+    print(f"report: {path}", file=out)
+    return True
+
+
+def cmd_run(
+    protocol: str,
+    out_dir: str | None,
+    jobs: int | None,
+    fresh: bool,
+    quiet: bool,
+    report: bool = True,
+    out: TextIO | None = None,
+    executor: str | None = None,
+    address: str | None = None,
+) -> int:
+    """``es-bench run``: run or resume a protocol, print the summary, write the report."""
+    from es_bench.protocols.results.terminal import summary_table
+
+    out = out or sys.stdout
+    result = run_protocol(
+        protocol, out=out_dir, jobs=jobs, fresh=fresh, progress=not quiet, executor=executor, address=address
+    )
+    print(summary_table(result.run_dir), file=out)
+    with Store(result.run_dir) as store:
+        unfinished = [r for r in store.runs() if r.status != "finished"]
+    print(f"results: {result.run_dir / 'store.sqlite'}", file=out)
+    report_ok = _write_report(result.run_dir, out) if report else True
+    return 1 if unfinished or not report_ok else 0
+
+
+def cmd_validate(protocol: str, out: TextIO | None = None) -> int:
+    """``es-bench validate``: check a protocol and show what it expands to."""
+    out = out or sys.stdout
+    loaded = load_protocol(protocol)
+    specs, thresholds = plan_protocol(loaded)
+    p = loaded.protocol
+    print(f"{protocol}: ok: {p.name}, env {p.env.id}, {len(specs)} runs", file=out)
+    for name, entry in p.algorithms.items():
+        n_points = len({s.grid_index for s in specs if s.entry == name})
+        pre = f", pretrained from {entry.pretrain.source}" if entry.pretrain else ""
+        print(
+            f"  {name}: {entry.algo}{pre}, {n_points} grid point(s) x {len(p.seeds)} seed(s)",
+            file=out,
+        )
+    thr = ", ".join(f"{f:g} -> {t:.2f}" for f, t in thresholds)
+    print(f"  thresholds (fraction -> return): {thr}", file=out)
+    return 0
+
+
+def cmd_envs(out: TextIO | None = None) -> int:
+    """``es-bench envs``: registered es_bench envs with their reference scores."""
+    out = out or sys.stdout
+    rows = [
+        (r.env_id, f"{r.random:.2f}", f"{r.optimal:.2f}", f"{r.random_source}; {r.optimal_source}")
+        for r in all_reference_scores()
+    ]
+    print(text_table(("env id", "random", "optimal", "sources (random; optimal)"), rows), file=out)
+    return 0
+
+
+def cmd_report(run_dir: str, out: TextIO | None = None) -> int:
+    """``es-bench report``: summary table and (if available) plots + markdown report."""
+    from es_bench.protocols.results.terminal import summary_table
+
+    out = out or sys.stdout
+    print(summary_table(run_dir), file=out)
+    return 0 if _write_report(Path(run_dir), out) else 1
+
+
+def cmd_leaderboard(run_dirs: list[str], out_dir: str, out: TextIO | None = None) -> int:
+    """``es-bench leaderboard``: per-env markdown tables and plots from run directories."""
+    from es_bench.protocols.results.leaderboard import write_leaderboards
+
+    out = out or sys.stdout
+    for path in write_leaderboards([Path(d) for d in run_dirs], Path(out_dir)):
+        print(f"wrote {path}", file=out)
+    return 0

@@ -1,0 +1,463 @@
+"""Execute one run: build env and model, train with scheduled evaluations, record the results.
+
+The flow of a run (``execute_run``):
+
+1. claim the run in the store (a new attempt; partial rows of an interrupted attempt go);
+2. start the training clock (wall and CPU seconds; evaluation is paused out of both);
+3. for a pretrained run, train the ES source entry for the pretrain budget (evaluations in
+   phase ``pretrain``), build the target model with transfer-compatible policy kwargs, copy the
+   ES network in, and evaluate it: its curve goes on from the ES cost, not from t=0;
+4. train (``model.learn``) for what is left of the budget, evaluating on schedule;
+5. evaluate at the end, compute the metrics and write final row + thresholds + ``finished``
+   in one transaction.
+
+A failure marks the run ``failed`` (with the error) and the next ``es-bench run`` retries it.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from es_bench.protocols.execution.clock import TrainingClock
+from es_bench.protocols.execution.policy_evaluation import EvalTimer, PolicyEvaluator, eval_seed
+from es_bench.protocols.results import metrics
+from es_bench.protocols.store import (
+    CurvePoint,
+    FinalMetrics,
+    StaleAttemptError,
+    Store,
+    ThresholdRecord,
+)
+from es_bench.protocols.study import algorithm_names as algos
+from es_bench.protocols.study.plan import PretrainSpec, RunSpec
+
+#: ``learn(total_timesteps=...)`` when a phase has only a seconds budget.
+UNBOUNDED_STEPS = 2**62
+
+ProgressFn = Callable[[dict[str, Any]], None]
+
+
+class BudgetExhausted(Exception):
+    """Raised from the callback when an algorithm ignores ``on_step() -> False`` (e.g. ARS)."""
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What the executor reports back about one run."""
+
+    run_id: str
+    label: str
+    status: str  # "finished" | "failed" | "skipped"
+    final_return: float | None = None
+    seconds: float | None = None
+    timesteps: int | None = None
+    error: str | None = None
+
+
+@dataclass
+class _Recorder:
+    """Evaluates on schedule and commits each evaluation to the store."""
+
+    spec: RunSpec
+    store: RunRecorder
+    attempt: int
+    clock: TrainingClock
+    evaluator: PolicyEvaluator
+    schedule: EvalTimer
+    progress: ProgressFn | None
+    points: list[CurvePoint] = field(default_factory=list)
+    last_progress: float = 0.0
+
+    def evaluate(self, model: Any, phase: str, steps: int, obs_transform: Any = None) -> None:
+        seconds, cpu = self.clock.seconds(), self.clock.cpu_seconds()
+        with self.clock.paused():
+            result = self.evaluator.evaluate(model, obs_transform)
+        point = CurvePoint(
+            run_id=self.spec.run_id,
+            eval_index=len(self.points),
+            phase=phase,
+            timesteps=int(steps),
+            seconds=seconds,
+            cpu_seconds=cpu,
+            wall_seconds=self.clock.wall_seconds(),
+            return_mean=result.mean,
+            return_std=result.std,
+            n_episodes=len(result.returns),
+            length_mean=result.length_mean,
+            returns=result.returns,
+        )
+        self.store.add_eval(self.spec.run_id, self.attempt, point)
+        self.points.append(point)
+        self.schedule.mark(steps, seconds)
+        self.report(phase, steps, force=True)
+
+    def report(self, phase: str, steps: int, force: bool = False) -> None:
+        if self.progress is None:
+            return
+        now = time.monotonic()
+        if not force and now - self.last_progress < 0.5:
+            return
+        self.last_progress = now
+        self.progress(
+            {
+                "event": "progress",
+                "run_id": self.spec.run_id,
+                "label": self.spec.label,
+                "phase": phase,
+                "steps": int(steps),
+                "seconds": self.clock.seconds(),
+                "budget_steps": self.spec.budget_timesteps,
+                "budget_seconds": self.spec.budget_seconds,
+                "last_return": self.points[-1].return_mean if self.points else None,
+            }
+        )
+
+
+def _make_callback(
+    recorder: _Recorder,
+    phase: str,
+    step_offset: int,
+    max_steps: int | None,
+    max_seconds: float | None,
+    obs_transform: Callable[[], Any],
+):
+    """An SB3 callback: evaluations on schedule, the budget, progress; built lazily (imports SB3)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class ProtocolCallback(BaseCallback):
+        """Evaluate on schedule, stop at the budget, report progress."""
+
+        def __init__(self) -> None:
+            super().__init__(verbose=0)
+            self.stop_reason: str | None = None
+
+        def _on_step(self) -> bool:
+            if self.stop_reason is not None:  # the algorithm ignored our False
+                raise BudgetExhausted(self.stop_reason)
+            steps = step_offset + self.model.num_timesteps
+            seconds = recorder.clock.seconds()
+            if recorder.schedule.due(steps, seconds):
+                recorder.evaluate(self.model, phase, steps, obs_transform())
+                seconds = recorder.clock.seconds()
+            if max_steps is not None and self.model.num_timesteps >= max_steps:
+                self.stop_reason = "timesteps"
+            elif max_seconds is not None and seconds >= max_seconds:
+                self.stop_reason = "seconds"
+            if self.stop_reason is not None:
+                return False
+            recorder.report(phase, steps)
+            return True
+
+    return ProtocolCallback()
+
+
+def _obs_transform_of(model: Any) -> Any:
+    """``VecNormalize.normalize_obs`` of an SB3 model's training env, if it has one."""
+    get = getattr(model, "get_vec_normalize_env", None)
+    venv = get() if callable(get) else None
+    return None if venv is None else venv.normalize_obs
+
+
+def _train_env(env_id: str, env_kwargs: dict[str, Any], n_envs: int, seed: int, vec_norm: Any):
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
+    if vec_norm is not None:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        venv = VecNormalize(venv, **vec_norm)
+    return venv
+
+
+def build_model(
+    algo: str,
+    policy: str,
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    kwargs: dict[str, Any],
+    *,
+    seed: int,
+    n_envs: int = 1,
+    vec_normalize: dict[str, Any] | None = None,
+) -> Any:
+    """Build an (untrained) model.
+
+    ESAlgo gets the env id (or a ``gym.make`` env when there are env kwargs) and builds its
+    population's vector env itself; SB3 algorithms get a seeded ``make_vec_env`` VecEnv,
+    wrapped in VecNormalize if asked.
+
+    Args:
+        algo: Algorithm name.
+        policy: Policy name.
+        env_id: Gymnasium id.
+        env_kwargs: ``gym.make`` kwargs.
+        kwargs: Constructor kwargs, already resolved (see ``algorithms.resolve_kwargs``),
+            ``policy_kwargs`` included.
+        seed: The seed of the model and its env.
+        n_envs: SB3 VecEnv size.
+        vec_normalize: VecNormalize kwargs, or None.
+    """
+    cls = algos.resolve_algorithm(algo)
+    if algos.canonical_name(algo) == "ESAlgo":
+        import gymnasium as gym
+
+        env: Any = gym.make(env_id, **env_kwargs) if env_kwargs else env_id
+    else:
+        env = _train_env(env_id, env_kwargs, n_envs, seed, vec_normalize)
+    return cls(policy, env, seed=seed, verbose=0, **kwargs)
+
+
+def _kwargs(hyperparams: dict[str, Any], policy_kwargs: dict[str, Any]) -> dict[str, Any]:
+    kwargs = algos.resolve_kwargs(hyperparams)
+    pk = algos.resolve_kwargs(policy_kwargs)
+    if pk:
+        kwargs["policy_kwargs"] = pk
+    return kwargs
+
+
+def _learn(model: Any, total: int, callback: Any) -> str:
+    """``model.learn`` that treats BudgetExhausted as a normal stop; returns the stop reason."""
+    try:
+        model.learn(total_timesteps=total, callback=callback, progress_bar=False)
+    except BudgetExhausted:
+        pass
+    return callback.stop_reason or "timesteps"
+
+
+def _pretrain(spec: RunSpec, pre: PretrainSpec, recorder: _Recorder) -> Any:
+    """Train the ES phase (evaluations in phase ``pretrain``) and return the ES model."""
+    es = build_model(
+        pre.algo,
+        pre.policy,
+        spec.env_id,
+        pre.env_kwargs,
+        _kwargs(pre.hyperparams, pre.policy_kwargs),
+        seed=spec.seed,
+    )
+    if spec.eval["at_start"]:
+        recorder.evaluate(es, "pretrain", 0, _obs_transform_of(es))
+    cb = _make_callback(recorder, "pretrain", 0, pre.timesteps, pre.seconds, lambda: _obs_transform_of(es))
+    _learn(es, pre.timesteps or UNBOUNDED_STEPS, cb)
+    return es
+
+
+def _transfer(spec: RunSpec, pre: PretrainSpec, es: Any) -> tuple[Any, int]:
+    """Build the target model compatible with the ES network, copy the network in, prefill.
+
+    Returns:
+        The model and the env steps its replay-buffer prefill took (charged to the run).
+    """
+    from es_bench.algos import transfer
+
+    kwargs = algos.resolve_kwargs(spec.hyperparams)
+    if spec.algo == "DQN" and pre.fine_tune_defaults:
+        kwargs = transfer.pretrained_dqn_kwargs(es, **kwargs)
+    policy_kwargs = {
+        **transfer.transfer_policy_kwargs(es, spec.algo),
+        **algos.resolve_kwargs(spec.policy_kwargs),
+    }
+    kwargs["policy_kwargs"] = policy_kwargs
+    model = build_model(
+        spec.algo,
+        spec.policy,
+        spec.env_id,
+        spec.env_kwargs,
+        kwargs,
+        seed=spec.seed,
+        n_envs=spec.n_envs,
+        vec_normalize=spec.vec_normalize,
+    )
+    func = {"DQN": transfer.es_to_dqn, "PPO": transfer.es_to_ppo}[spec.algo]
+    func(es, model, **pre.transfer)
+    prefill = 0
+    if pre.prefill_steps:
+        prefill = int(transfer.prefill_replay_buffer(model, pre.prefill_steps, seed=spec.seed))
+    return model, prefill
+
+
+def train_run(spec: RunSpec, recorder: _Recorder) -> tuple[Any, FinalMetrics]:
+    """Train one run (with its ES phase, if any), evaluating on schedule."""
+    clock = recorder.clock
+    offset, pretrain_seconds, reason = 0, 0.0, "timesteps"
+    budget_steps, budget_seconds = spec.budget_timesteps, spec.budget_seconds
+    pre = spec.pretrain
+    if pre is not None:
+        es = _pretrain(spec, pre, recorder)
+        model, prefill = _transfer(spec, pre, es)
+        offset = int(es.num_timesteps) + prefill
+        pretrain_seconds = clock.seconds()  # ES phase + transfer + prefill
+        recorder.evaluate(model, "train", offset, _obs_transform_of(model))
+        if pre.counts_toward_budget:
+            budget_steps = None if budget_steps is None else max(budget_steps - offset, 1)
+    else:
+        model = build_model(
+            spec.algo,
+            spec.policy,
+            spec.env_id,
+            spec.env_kwargs,
+            _kwargs(spec.hyperparams, spec.policy_kwargs),
+            seed=spec.seed,
+            n_envs=spec.n_envs,
+            vec_normalize=spec.vec_normalize,
+        )
+        if spec.eval["at_start"]:
+            recorder.evaluate(model, "train", 0, _obs_transform_of(model))
+    max_seconds = budget_seconds
+    if max_seconds is not None and pre is not None and not pre.counts_toward_budget:
+        max_seconds += pretrain_seconds
+    cb = _make_callback(
+        recorder, "train", offset, budget_steps, max_seconds, lambda: _obs_transform_of(model)
+    )
+    reason = _learn(model, budget_steps or UNBOUNDED_STEPS, cb)
+    steps = offset + int(model.num_timesteps)
+    if not recorder.points or recorder.points[-1].timesteps != steps:
+        recorder.evaluate(model, "train", steps, _obs_transform_of(model))
+    last = recorder.points[-1]
+    curve = recorder.points
+    final = FinalMetrics(
+        run_id=spec.run_id,
+        final_return_mean=last.return_mean,
+        final_return_std=last.return_std,
+        timesteps=steps,
+        seconds=last.seconds,
+        cpu_seconds=last.cpu_seconds,
+        wall_seconds=clock.wall_seconds(),
+        pretrain_timesteps=offset,
+        pretrain_seconds=pretrain_seconds,
+        auc_steps=metrics.normalized_auc([p.timesteps for p in curve], [p.return_mean for p in curve]),
+        auc_seconds=metrics.normalized_auc([p.seconds for p in curve], [p.return_mean for p in curve]),
+        n_evals=len(curve),
+        stop_reason=reason,
+    )
+    return model, final
+
+
+def _warm_imports(spec: RunSpec) -> None:
+    """Import everything a run needs before its clock starts.
+
+    torch optimizers import ``torch._dynamo`` on first construction (2-3 s): without this, the
+    first run of each process would be charged for it.
+    """
+    import stable_baselines3.common.env_util
+    import stable_baselines3.common.vec_env  # noqa: F401
+    import torch._dynamo  # noqa: F401
+
+    algos.resolve_algorithm(spec.algo)
+    if spec.pretrain is not None:
+        algos.resolve_algorithm(spec.pretrain.algo)
+        import es_bench.algos.transfer  # noqa: F401
+
+
+class RunRecorder(Protocol):
+    """Where a run's rows go: the run directory's :class:`Store`, or a stand-in that relays them.
+
+    The Ray executor's tasks record through a relay to the driver, which alone writes the
+    store (:class:`~es_bench.protocols.execution.ray_executor.RelayStore`).
+    """
+
+    def claim_run(self, run_id: str, session_id: int | None) -> int:
+        """Start a new attempt of the run; return its number."""
+
+    def add_eval(self, run_id: str, attempt: int, point: CurvePoint) -> None:
+        """Record one evaluation of the attempt."""
+
+    def finish_run(
+        self, run_id: str, attempt: int, final: FinalMetrics, thresholds: Sequence[ThresholdRecord]
+    ) -> None:
+        """Record the final row and the thresholds, and mark the run finished."""
+
+    def fail_run(self, run_id: str, attempt: int, error: str) -> None:
+        """Mark the attempt failed with its error."""
+
+    def close(self) -> None:
+        """Release what the recorder holds."""
+
+
+def execute_run(
+    spec: RunSpec,
+    run_dir: str | Path,
+    session_id: int | None,
+    progress: ProgressFn | None = None,
+    store: RunRecorder | None = None,
+) -> RunOutcome:
+    """Execute one run and record it in the run directory's store.
+
+    Never raises for a failure inside the run: the run is marked ``failed`` instead.
+
+    Args:
+        spec: The run.
+        run_dir: The run directory (models are saved under ``run_dir/models``).
+        session_id: The ``es-bench run`` session claiming the run.
+        progress: Receives progress events, if given.
+        store: Where the rows go (default: the store of ``run_dir``, opened here). It is
+            closed when the run ends.
+    """
+    store = Store(run_dir) if store is None else store
+    try:
+        try:
+            attempt = store.claim_run(spec.run_id, session_id)
+        except StaleAttemptError:
+            return RunOutcome(spec.run_id, spec.label, "skipped")
+        if progress is not None:
+            progress(
+                {
+                    "event": "start",
+                    "run_id": spec.run_id,
+                    "label": spec.label,
+                    "budget_steps": spec.budget_timesteps,
+                    "budget_seconds": spec.budget_seconds,
+                }
+            )
+        evaluator = None
+        try:
+            ev = spec.eval
+            evaluator = PolicyEvaluator(
+                spec.env_id,
+                spec.eval_env_kwargs,
+                episodes=ev["episodes"],
+                deterministic=ev["deterministic"],
+                max_episode_steps=ev["max_episode_steps"],
+                seed=eval_seed(spec.seed),
+            )
+            _warm_imports(spec)  # imports are not training time
+            clock = TrainingClock()
+            recorder = _Recorder(
+                spec,
+                store,
+                attempt,
+                clock,
+                evaluator,
+                EvalTimer(ev["every_steps"], ev["every_seconds"]),
+                progress,
+            )
+            model, final = train_run(spec, recorder)
+            if spec.save_models:
+                models = Path(run_dir) / "models"
+                models.mkdir(parents=True, exist_ok=True)
+                model.save(models / f"{spec.run_id}.zip")
+            thresholds = metrics.thresholds_from_curve(spec.run_id, recorder.points, spec.thresholds)
+            store.finish_run(spec.run_id, attempt, final, thresholds)
+            return RunOutcome(
+                spec.run_id,
+                spec.label,
+                "finished",
+                final.final_return_mean,
+                final.seconds,
+                final.timesteps,
+            )
+        except StaleAttemptError:
+            raise
+        except Exception as exc:  # any failure inside a run: record it, let the others go on
+            message = " ".join(f"{type(exc).__name__}: {exc}".split())
+            store.fail_run(spec.run_id, attempt, message + "\n" + traceback.format_exc())
+            return RunOutcome(spec.run_id, spec.label, "failed", error=message)
+        finally:
+            if evaluator is not None:
+                evaluator.close()
+    finally:
+        store.close()

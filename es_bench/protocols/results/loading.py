@@ -1,0 +1,287 @@
+"""A run directory's results, read from its store and grouped into configurations.
+
+:func:`load_results` reads a run directory's store (through :class:`~es_bench.protocols.store.
+Store`'s read API only) and groups its runs by *algorithm entry x grid point*: the seeds of
+one configuration (:class:`Group`). Only finished runs enter a group's ``runs``; unfinished
+and failed runs are kept in ``unfinished`` so a report never silently drops them. The
+statistics are computed from these groups by :mod:`.summary`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from es_bench.protocols.store import (
+    CurvePoint,
+    FinalMetrics,
+    RunRecord,
+    SessionRecord,
+    Store,
+    ThresholdRecord,
+)
+
+__all__ = [
+    "Group",
+    "Results",
+    "RunData",
+    "budget_text",
+    "load_results",
+    "provenance_fields",
+]
+
+
+@dataclass(frozen=True)
+class RunData:
+    """One finished run with everything the store recorded for it.
+
+    Attributes:
+        run: The run's record.
+        curve: Its evaluations, in order.
+        final: Its final metrics.
+        thresholds: Its time-to-threshold records, by fraction.
+    """
+
+    run: RunRecord
+    curve: Sequence[CurvePoint]
+    final: FinalMetrics
+    thresholds: Mapping[float, ThresholdRecord]
+
+
+@dataclass(frozen=True)
+class Group:
+    """The seeds of one configuration: an algorithm entry at one grid point.
+
+    Attributes:
+        label: ``entry`` or ``entry[k=v, ...]`` for a grid point.
+        entry: The protocol's algorithm entry name.
+        algo: The algorithm class name.
+        grid_index: The grid point's index within the entry.
+        grid_point: The grid values (``{}`` without a grid).
+        pretrain_from: The ES entry the runs are pretrained from, or None.
+        runs: The finished runs, by seed.
+        unfinished: Runs of this configuration that are not finished (pending, running, failed).
+    """
+
+    label: str
+    entry: str
+    algo: str
+    grid_index: int
+    grid_point: Mapping[str, Any]
+    pretrain_from: str | None
+    runs: Sequence[RunData]
+    unfinished: Sequence[RunRecord] = field(default_factory=tuple)
+
+    @property
+    def config_label(self) -> str:
+        """The grid values as ``k=v, ...`` (``"default"`` without a grid)."""
+        return _grid_label(self.grid_point) if self.grid_point else "default"
+
+    @property
+    def seeds(self) -> list[int]:
+        """Seeds of the finished runs, ascending."""
+        return sorted(r.run.seed for r in self.runs)
+
+
+@dataclass(frozen=True)
+class Results:
+    """Everything a report needs from one run directory.
+
+    Attributes:
+        name: The run directory's name.
+        protocol_name: The protocol's ``name``.
+        protocol: The resolved protocol (plain dict).
+        env_id: The env id the protocol runs.
+        sessions: Every ``es-bench run`` invocation, oldest first.
+        groups: One group per entry x grid point, in protocol order.
+        fractions: Every threshold fraction present, ascending.
+        threshold_values: Threshold return per fraction.
+    """
+
+    name: str
+    protocol_name: str
+    protocol: Mapping[str, Any]
+    env_id: str
+    sessions: Sequence[SessionRecord]
+    groups: Sequence[Group]
+    fractions: Sequence[float]
+    threshold_values: Mapping[float, float]
+
+    @property
+    def command(self) -> str:
+        """The command of the first ``es-bench run`` on this directory (how to reproduce)."""
+        if self.sessions and self.sessions[0].command:
+            return self.sessions[0].command
+        return f"es-bench run <protocol {self.protocol_name}>"
+
+    @property
+    def provenance(self) -> list[dict[str, str]]:
+        """Distinct (es_bench version, commit, hardware) of every session, sorted."""
+        seen = {tuple(sorted(provenance_fields(s.provenance).items())) for s in self.sessions}
+        return [dict(items) for items in sorted(seen)]
+
+
+def _short(value: Any) -> str:
+    """Compact text for a hyperparameter value."""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def _grid_label(grid_point: Mapping[str, Any]) -> str:
+    """Grid values as ``k=v, ...`` sorted by key."""
+    return ", ".join(f"{k}={_short(v)}" for k, v in sorted(grid_point.items()))
+
+
+def _dig(mapping: Any, *keys: str) -> Any:
+    """``mapping[k1][k2]...`` or None when any level is missing or not a mapping."""
+    for key in keys:
+        if not isinstance(mapping, Mapping) or key not in mapping:
+            return None
+        mapping = mapping[key]
+    return mapping
+
+
+def _env_id(protocol: Mapping[str, Any], runs: Sequence[RunRecord]) -> str:
+    """The env id from the resolved protocol, or from a run's resolved config."""
+    for source in [protocol, *(r.config for r in runs)]:
+        env = source.get("env") if isinstance(source, Mapping) else None
+        if isinstance(env, str):
+            return env
+        for candidate in (_dig(env, "id"), _dig(source, "env_id")):
+            if isinstance(candidate, str):
+                return candidate
+    return "unknown-env"
+
+
+def _budget_parts(budget: Any) -> list[str]:
+    """``["1,000,000 steps", "600 s"]`` from a budget mapping (missing parts skipped)."""
+    parts = []
+    if isinstance(budget, Mapping):
+        if budget.get("timesteps"):
+            parts.append(f"{int(budget['timesteps']):,} steps")
+        if budget.get("seconds"):
+            parts.append(f"{float(budget['seconds']):g} s")
+    return parts
+
+
+def budget_text(protocol: Mapping[str, Any], entry: str) -> str:
+    """Describe an entry's training budget, including any charged ES pretraining.
+
+    Args:
+        protocol: The resolved protocol.
+        entry: The algorithm entry.
+
+    Returns:
+        E.g. ``"1,000,000 steps"``, ``"1,000,000 steps or 3600 s"`` (whichever comes first) or
+        ``"500,000 steps (incl. ES pretraining 200,000 steps)"``; ``"?"`` when unknown.
+    """
+    spec = _dig(protocol, "algorithms", entry)
+    budget = _dig(spec, "budget") or _dig(protocol, "budget")
+    text = " or ".join(_budget_parts(budget)) or "?"
+    pre = _dig(spec, "pretrain")
+    if isinstance(pre, Mapping):
+        pre_text = " or ".join(_budget_parts(pre)) or "?"
+        counted = pre.get("counts_toward_budget", True)
+        text += f" ({'incl.' if counted else 'plus'} ES pretraining {pre_text})"
+    return text
+
+
+def provenance_fields(provenance: Mapping[str, Any]) -> dict[str, str]:
+    """Pick the es_bench version, git commit and a one-line hardware description.
+
+    Reads the layout of ``es_bench.protocols.execution.provenance.collect``: ``es_bench``,
+    ``git.commit``/``git.dirty``, ``machine.cpu``/``usable_cores``/``memory_gib``, ``jobs`` and
+    ``threads_per_run``.
+
+    Args:
+        provenance: A session's provenance dict (see the store's ``sessions`` table).
+
+    Returns:
+        ``{"es_bench": ..., "commit": ..., "hardware": ...}``; ``"?"`` where unknown. A commit
+        from a dirty tree gets a ``+dirty`` suffix.
+    """
+    version = _dig(provenance, "es_bench")
+    commit = _dig(provenance, "git", "commit")
+    dirty = _dig(provenance, "git", "dirty")
+    machine = _dig(provenance, "machine") or {}
+    parts = [str(machine["cpu"])] if machine.get("cpu") else []
+    if machine.get("usable_cores"):
+        parts.append(f"{machine['usable_cores']} usable cores")
+    if machine.get("memory_gib"):
+        parts.append(f"{machine['memory_gib']:g} GiB")
+    jobs, threads = _dig(provenance, "jobs"), _dig(provenance, "threads_per_run")
+    if jobs:
+        text = f"{jobs} parallel run{'s' if jobs != 1 else ''}"
+        if threads:
+            text += f" x {threads} thread{'s' if threads != 1 else ''}"
+        parts.append(text)
+    return {
+        "es_bench": "?" if not version else str(version),
+        "commit": "?" if not commit else str(commit)[:12] + ("+dirty" if dirty else ""),
+        "hardware": ", ".join(parts) or "?",
+    }
+
+
+def load_results(run_dir: Path) -> Results:
+    """Read a run directory's store and group its runs by entry x grid point.
+
+    Args:
+        run_dir: The ``--out`` directory of an ``es-bench run`` (or its ``store.sqlite``).
+
+    Returns:
+        The grouped results.
+
+    Raises:
+        ConfigError: If the directory holds no store.
+    """
+    with Store(run_dir) as store:
+        protocol = store.protocol_config()
+        protocol_name = store.protocol_name() or Path(run_dir).name
+        sessions = store.sessions()
+        runs = store.runs()
+        curves = store.curves()
+        finals = store.final_metrics()
+        thresholds = store.thresholds()
+    keyed: dict[tuple[str, int], list[RunRecord]] = {}
+    for r in runs:  # protocol order: first appearance of (entry, grid index)
+        keyed.setdefault((r.entry, r.grid_index), []).append(r)
+    groups = []
+    fractions: dict[float, float] = {}
+    for (entry, grid_index), members in keyed.items():
+        done, unfinished = [], []
+        for r in sorted(members, key=lambda m: (m.seed, m.run_id)):
+            if r.status == "finished" and r.run_id in finals:
+                by_fraction = {t.fraction: t for t in thresholds.get(r.run_id, [])}
+                for t in by_fraction.values():
+                    fractions.setdefault(t.fraction, t.threshold)
+                curve = tuple(curves.get(r.run_id, []))
+                done.append(RunData(r, curve, finals[r.run_id], by_fraction))
+            else:
+                unfinished.append(r)
+        head = members[0]
+        label = f"{entry}[{_grid_label(head.grid_point)}]" if head.grid_point else entry
+        groups.append(
+            Group(
+                label,
+                entry,
+                head.algo,
+                grid_index,
+                dict(head.grid_point),
+                head.pretrain_from,
+                tuple(done),
+                tuple(unfinished),
+            )
+        )
+    return Results(
+        name=Path(run_dir).name,
+        protocol_name=protocol_name,
+        protocol=protocol,
+        env_id=_env_id(protocol, runs),
+        sessions=tuple(sessions),
+        groups=tuple(groups),
+        fractions=tuple(sorted(fractions)),
+        threshold_values=dict(sorted(fractions.items())),
+    )

@@ -1,0 +1,433 @@
+"""``es-bench report RUN_DIR``: plots and a markdown report from a run directory's store.
+
+:func:`write_report` reads the store (through :mod:`es_bench.protocols.results.summary`), draws the
+learning curves against cumulative training wall-clock seconds and against env steps (IQM over
+seeds, 95% bootstrap band, threshold lines, charged ES pretraining shaded), a grid-robustness
+figure per threshold, and writes ``RUN_DIR/report/report.md`` embedding them with the tables:
+time-to-threshold (censored runs counted, ``n/N`` success), final-return IQM with its CI,
+probability of improvement of pretrained over from-scratch runs, robustness of each grid, and
+any run that did not finish.
+
+The output depends only on the stored results: no "now" timestamps, seeded bootstraps, fixed
+ordering (protocol order), byte-stable PNGs — rerunning gives identical files.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.typing import ColorType
+
+from es_bench.protocols.results import plots
+from es_bench.protocols.results.formatting import format_fraction, format_number, markdown_table
+from es_bench.protocols.results.loading import Group, Results, budget_text, load_results
+from es_bench.protocols.results.summary import (
+    STATISTICS_NOTE,
+    GroupSummary,
+    compare_pretrained,
+    pretrained_pairs,
+    robustness,
+    stable_seed,
+    summarize,
+)
+
+__all__ = [
+    "REPORT_DIRNAME",
+    "curve_groups",
+    "group_colors",
+    "write_learning_curve_plots",
+    "write_report",
+]
+
+REPORT_DIRNAME = "report"
+"""Subdirectory of the run directory that receives ``report.md`` and its PNGs."""
+
+AXES = {
+    "seconds": "cumulative training wall-clock time [s] (evaluation excluded)",
+    "steps": "env steps",
+}
+"""Learning-curve x axes: file suffix -> axis label."""
+
+
+def group_colors(results: Results) -> dict[str, ColorType]:
+    """One fixed colour per configuration with finished runs (protocol order), for every plot.
+
+    Args:
+        results: The run directory's results.
+
+    Returns:
+        Group label -> colour.
+    """
+    labels = [g.label for g in results.groups if g.runs]
+    return dict(zip(labels, plots.palette(len(labels)), strict=True))
+
+
+def curve_groups(results: Results, axis: str) -> list[plots.CurveGroup]:
+    """Each group's per-seed learning curves on one x axis, for :mod:`plots`.
+
+    Args:
+        results: The run directory's results.
+        axis: ``"seconds"`` (training wall-clock) or ``"steps"`` (env steps).
+
+    Returns:
+        One curve group per configuration with finished runs, in protocol order; pretrained
+        groups carry each seed's charged ES cost on that axis.
+    """
+    out = []
+    colors = group_colors(results)
+    for g in results.groups:
+        if not g.runs:
+            continue
+        curves = [
+            plots.Curve.of(
+                [p.seconds if axis == "seconds" else p.timesteps for p in r.curve],
+                [p.return_mean for p in r.curve],
+            )
+            for r in g.runs
+        ]
+        cost: tuple[float, ...] = ()
+        if g.pretrain_from is not None:
+            cost = tuple(
+                r.final.pretrain_seconds if axis == "seconds" else float(r.final.pretrain_timesteps)
+                for r in g.runs
+            )
+        out.append(plots.CurveGroup(g.label, curves, cost, colors[g.label]))
+    return out
+
+
+def write_learning_curve_plots(results: Results, out_dir: Path, stem: str = "curves") -> dict[str, Path]:
+    """Draw the learning curves of a run directory vs training seconds and vs env steps.
+
+    Args:
+        results: The run directory's results.
+        out_dir: Folder for the PNGs.
+        stem: File name stem; files are ``{stem}_seconds.png`` and ``{stem}_steps.png``.
+
+    Returns:
+        Axis name -> PNG path.
+    """
+    thresholds = {
+        f"{format_fraction(f)} of optimal": v for f, v in results.threshold_values.items() if math.isfinite(v)
+    }
+    paths = {}
+    for axis, xlabel in AXES.items():
+        paths[axis] = plots.plot_learning_curves(
+            curve_groups(results, axis),
+            out_dir / f"{stem}_{axis}.png",
+            xlabel=xlabel,
+            title=f"{results.env_id} — {results.protocol_name}",
+            thresholds=thresholds,
+            seed=stable_seed(results.protocol_name, axis) % 2**16,
+        )
+    return paths
+
+
+def _grid_points(
+    summaries: Sequence[GroupSummary], fraction: float, colors: dict[str, ColorType]
+) -> list[plots.GridPoint]:
+    """Per configuration, each seed's time (s) to ``fraction`` (censored marked)."""
+    points = []
+    for s in summaries:
+        g = s.group
+        values, censored = [], []
+        for r in g.runs:
+            t = r.thresholds.get(fraction)
+            reached = t is not None and t.reached
+            values.append(t.seconds if reached else math.inf)
+            censored.append(not reached)
+        points.append(plots.GridPoint(g.entry, g.config_label, values, censored, colors[g.label]))
+    return points
+
+
+def _final_points(summaries: Sequence[GroupSummary], colors: dict[str, ColorType]) -> list[plots.GridPoint]:
+    """Per configuration, each seed's final return (never censored)."""
+    return [
+        plots.GridPoint(
+            s.group.entry,
+            s.group.config_label,
+            [r.final.final_return_mean for r in s.group.runs],
+            [False] * len(s.group.runs),
+            colors[s.group.label],
+        )
+        for s in summaries
+    ]
+
+
+def _header(results: Results, groups: Sequence[Group]) -> list[str]:
+    """Title and the provenance table."""
+    n_done = sum(len(g.runs) for g in groups)
+    n_all = n_done + sum(len(g.unfinished) for g in groups)
+    seeds = sorted({r.run.seed for g in groups for r in g.runs})
+    description = str(results.protocol.get("description", "") or "").strip()
+    rows = [
+        ["env", f"`{results.env_id}`"],
+        ["protocol", f"`{results.protocol_name}`"],
+        ["runs", f"{n_done} finished of {n_all}"],
+        ["seeds", ", ".join(str(s) for s in seeds) or "none"],
+        [
+            "thresholds",
+            "; ".join(
+                f"{format_fraction(f)} of optimal: return ≥ {format_number(v)}"
+                for f, v in results.threshold_values.items()
+            )
+            or "none recorded",
+        ],
+    ]
+    for i, prov in enumerate(results.provenance):
+        suffix = f" ({i + 1})" if len(results.provenance) > 1 else ""
+        rows += [
+            [f"es_bench{suffix}", prov["es_bench"]],
+            [f"commit{suffix}", f"`{prov['commit']}`"],
+            [f"hardware{suffix}", prov["hardware"]],
+        ]
+    rows.append(["reproduce", f"`{results.command}`"])
+    lines = [f"# {results.protocol_name} on `{results.env_id}`", ""]
+    if description:
+        lines += [description, ""]
+    lines += [markdown_table(["", ""], rows)]
+    lines += [STATISTICS_NOTE, ""]
+    return lines
+
+
+def _threshold_section(results: Results, summaries: Sequence[GroupSummary]) -> list[str]:
+    """One time-to-threshold table per fraction."""
+    lines = ["## Time to threshold", ""]
+    if not results.fractions:
+        return [*lines, "No threshold results recorded.", ""]
+    for f in results.fractions:
+        lines += [
+            f"### {format_fraction(f)} of optimal (return ≥ {format_number(results.threshold_values[f])})",
+            "",
+        ]
+        rows = []
+        for s in summaries:
+            t = s.thresholds[f]
+            rows.append(
+                [
+                    s.group.label,
+                    str(len(s.group.runs)),
+                    f"{t.seconds.n_success}/{t.seconds.n_total} "
+                    f"[{format_number(t.success.low, 2)}, {format_number(t.success.high, 2)}]",
+                    t.seconds.format(),
+                    t.steps.format(),
+                    t.cpu_seconds.format(),
+                ]
+            )
+        lines.append(
+            markdown_table(
+                [
+                    "algorithm",
+                    "seeds",
+                    "success n/N [95% CI of rate]",
+                    "median time [s] [n/N]",
+                    "median env steps [n/N]",
+                    "median CPU time [s] [n/N]",
+                ],
+                rows,
+            )
+        )
+    return lines
+
+
+def _final_section(results: Results, summaries: Sequence[GroupSummary]) -> list[str]:
+    """Final return and AUC table."""
+    rows = [
+        [
+            s.group.label,
+            budget_text(results.protocol, s.group.entry),
+            str(len(s.group.runs)),
+            s.final_return.format(),
+            s.auc_seconds.format(),
+            format_number(s.total_seconds),
+            format_number(s.total_steps),
+        ]
+        for s in summaries
+    ]
+    return [
+        "## Final return",
+        "",
+        markdown_table(
+            [
+                "algorithm",
+                "budget",
+                "seeds",
+                "final return IQM [95% CI]",
+                "mean return over training time IQM [95% CI]",
+                "median training [s]",
+                "median env steps",
+            ],
+            rows,
+        ),
+    ]
+
+
+def _pretrain_section(results: Results) -> list[str]:
+    """Probability of improvement of each pretrained configuration over from-scratch."""
+    pairs = pretrained_pairs(results.groups)
+    if not pairs:
+        return []
+    fractions = results.fractions
+    rows = []
+    for pre, scratch in pairs:
+        cmp = compare_pretrained(pre, scratch, fractions)
+        charged_s = [r.final.pretrain_seconds for r in pre.runs]
+        charged_n = [float(r.final.pretrain_timesteps) for r in pre.runs]
+        row = [
+            pre.label,
+            scratch.label,
+            f"{format_number(float(np.median(charged_s)))} s, "
+            f"{format_number(float(np.median(charged_n)))} steps",
+            cmp.final_return.format(3),
+        ]
+        for f in fractions:
+            row += [cmp.faster[f].format(3), cmp.faster_steps[f].format(3)]
+        rows.append(row)
+    header = ["pretrained", "from scratch", "charged ES (median)", "P(higher final return)"]
+    for f in fractions:
+        header += [
+            f"P(sooner to {format_fraction(f)}, time)",
+            f"P(sooner to {format_fraction(f)}, steps)",
+        ]
+    return [
+        "## Pretrained vs from scratch",
+        "",
+        "Probability of improvement: the chance that a random pretrained run beats a random "
+        "from-scratch run (Mann–Whitney U / nm, ties count ½; runs that never reach a "
+        "threshold tie with each other and lose to any that do). 0.5 = no difference. "
+        "Intervals: 95% bootstrap, both samples resampled independently.",
+        "",
+        markdown_table(header, rows),
+    ]
+
+
+def _grid_section(
+    results: Results, summaries: Sequence[GroupSummary], out_dir: Path
+) -> tuple[list[str], list[Path]]:
+    """Robustness figures and table (only when some entry has several grid points)."""
+    with_runs = [s for s in summaries if s.group.runs]
+    if len({s.group.entry for s in with_runs}) == len(with_runs):  # no entry has a grid
+        return [], []
+    lines = ["## Hyperparameter robustness", ""]
+    colors = group_colors(results)
+    written = []
+    budget_top = max((r.final.seconds for s in with_runs for r in s.group.runs), default=None)
+    for i, f in enumerate(results.fractions):
+        path = plots.plot_grid_robustness(
+            _grid_points(with_runs, f, colors),
+            out_dir / f"grid_time_{i}.png",
+            ylabel=f"time to {format_fraction(f)} of optimal [s]",
+            title=f"{results.env_id}: time to {format_fraction(f)} of optimal",
+            censor_level=budget_top,
+        )
+        written.append(path)
+        lines += [f"![time to {format_fraction(f)} per configuration]({path.name})", ""]
+    path = plots.plot_grid_robustness(
+        _final_points(with_runs, colors),
+        out_dir / "grid_final_return.png",
+        ylabel="final evaluation return",
+        title=f"{results.env_id}: final return",
+        show_counts=False,
+    )
+    written.append(path)
+    lines += [f"![final return per configuration]({path.name})", ""]
+    for f in results.fractions:
+        rows = [
+            [
+                r.entry,
+                f"{r.n_reached}/{r.n_configs}",
+                f"{r.n_runs_reached}/{r.n_runs}",
+                "n/a"
+                if not r.n_reached
+                else f"{format_number(r.min_median)} – {format_number(r.max_median)} "
+                f"(×{format_number(r.spread, 3)})",
+                f"{format_number(r.final_return_spread[0])} – {format_number(r.final_return_spread[1])}",
+            ]
+            for r in robustness(with_runs, f)
+        ]
+        if rows:
+            lines += [
+                f"### {format_fraction(f)} of optimal",
+                "",
+                markdown_table(
+                    [
+                        "entry",
+                        "configurations with finite median time",
+                        "runs reaching it",
+                        "fastest – slowest median [s] (ratio)",
+                        "final return IQM, lowest – highest",
+                    ],
+                    rows,
+                ),
+            ]
+    return lines, written
+
+
+def _unfinished_section(results: Results) -> list[str]:
+    """Runs that are not finished (they are left out of every statistic above)."""
+    rows = [
+        [
+            r.label,
+            r.status,
+            str(r.attempts),
+            (r.error or "").splitlines()[0][:120] if r.error else "",
+        ]
+        for g in results.groups
+        for r in g.unfinished
+    ]
+    if not rows:
+        return []
+    return [
+        "## Runs not finished",
+        "",
+        "These runs are left out of every statistic above; rerun the same `es-bench run` "
+        "command to finish them.",
+        "",
+        markdown_table(["run", "status", "attempts", "error"], rows),
+    ]
+
+
+def write_report(run_dir: Path) -> Path:
+    """Write ``RUN_DIR/report/report.md`` and its PNG figures from the run's store.
+
+    Args:
+        run_dir: The ``--out`` directory of an ``es-bench run``.
+
+    Returns:
+        The path of ``report.md``.
+
+    Raises:
+        ConfigError: If the directory holds no results store.
+    """
+    run_dir = Path(run_dir)
+    results = load_results(run_dir)
+    out_dir = (run_dir.parent if run_dir.suffix == ".sqlite" else run_dir) / REPORT_DIRNAME
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summaries = [summarize(g, results.fractions) for g in results.groups if g.runs]
+    lines = _header(results, results.groups)
+    lines += ["## Learning curves", ""]
+    if summaries:
+        curve_paths = write_learning_curve_plots(results, out_dir)
+        lines += [
+            "IQM over seeds (thick line) with its 95% bootstrap band, each seed faintly; dashed: "
+            "thresholds; hatched span: ES pretraining charged to a pretrained run (the dot marks "
+            "the hand-over). The aggregate is drawn where every seed has data.",
+            "",
+            f"![learning curves vs training time]({curve_paths['seconds'].name})",
+            "",
+            f"![learning curves vs env steps]({curve_paths['steps'].name})",
+            "",
+        ]
+        lines += _threshold_section(results, summaries)
+        lines += _final_section(results, summaries)
+        lines += _pretrain_section(results)
+        grid_lines, _ = _grid_section(results, summaries, out_dir)
+        lines += grid_lines
+    else:
+        lines += ["No finished runs yet.", ""]
+    lines += _unfinished_section(results)
+    path = out_dir / "report.md"
+    path.write_text("\n".join(lines).rstrip("\n") + "\n", encoding="utf-8")
+    return path

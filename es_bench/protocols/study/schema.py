@@ -1,0 +1,235 @@
+"""The protocol schema: typed, validated models of a protocol YAML file.
+
+These models check the shape and the values of each field (unknown keys are rejected); the
+checks that need the outside world (is the env registered, does the algorithm exist, does it
+take these hyperparameters, does a pretrain source exist) live in :mod:`es_bench.protocols.study.checks`.
+Every key is documented in ``docs/protocols.md``; loading a file is
+:func:`es_bench.protocols.study.loader.load_protocol`.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_.\-]*$")
+
+
+class _Model(BaseModel):
+    """Base of every protocol model: unknown keys are errors."""
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class EnvSpec(_Model):
+    """The environment: a registered Gymnasium id and keyword arguments for ``gym.make``."""
+
+    id: str = Field(min_length=1)
+    kwargs: dict[str, Any] = Field(default_factory=dict)
+    eval_kwargs: dict[str, Any] = Field(default_factory=dict)
+
+
+class Budget(_Model):
+    """How long a run trains: env steps and/or training wall-clock seconds (first hit stops)."""
+
+    timesteps: int | None = Field(default=None, gt=0)
+    seconds: float | None = Field(default=None, gt=0)
+
+    @model_validator(mode="after")
+    def _one_of(self) -> Budget:
+        if self.timesteps is None and self.seconds is None:
+            raise ValueError("give timesteps and/or seconds, e.g. {timesteps: 100000}")
+        return self
+
+
+class EvalSchedule(_Model):
+    """When and how runs are evaluated (on a separate env, with the training clock paused)."""
+
+    every_steps: int | None = Field(default=None, gt=0)
+    every_seconds: float | None = Field(default=None, gt=0)
+    episodes: int = Field(default=10, gt=0)
+    deterministic: bool = True
+    max_episode_steps: int | None = Field(default=None, gt=0)
+    at_start: bool = True
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> EvalSchedule:
+        if (self.every_steps is None) == (self.every_seconds is None):
+            raise ValueError("give exactly one of every_steps and every_seconds, e.g. {every_seconds: 10}")
+        return self
+
+
+class Reference(_Model):
+    """Explicit reference returns for the threshold (instead of the env's reference scores)."""
+
+    random: float
+    optimal: float
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Reference:
+        if self.optimal == self.random:
+            raise ValueError("optimal must differ from random")
+        return self
+
+
+class Threshold(_Model):
+    """Performance thresholds as fractions of the way from the random to the optimal return.
+
+    ``threshold = random + fraction * (optimal - random)``; ``reference: env`` (the default)
+    takes ``random`` and ``optimal`` from ``es_bench.envs.reference_scores(env.id)``.
+    """
+
+    fractions: list[float] = Field(default_factory=lambda: [0.25], min_length=1)
+    reference: Reference | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _shorthand(cls, data: Any) -> Any:
+        if isinstance(data, dict) and "fraction" in data:
+            data = dict(data)
+            if "fractions" in data:
+                raise ValueError("give fraction (one) or fractions (a list), not both")
+            data["fractions"] = [data.pop("fraction")]
+        return data
+
+    @field_validator("reference", mode="before")
+    @classmethod
+    def _env_reference(cls, v: Any) -> Any:
+        if v == "env":
+            return None
+        if isinstance(v, str):
+            raise ValueError(f"reference must be `env` or {{random: R, optimal: O}}, got {v!r}")
+        return v
+
+    @field_validator("fractions")
+    @classmethod
+    def _in_range(cls, v: list[float]) -> list[float]:
+        for f in v:
+            if not 0.0 < f <= 1.0:
+                raise ValueError(f"each fraction must be in (0, 1], got {f}")
+        if len(set(v)) != len(v):
+            raise ValueError(f"fractions must be distinct, got {v}")
+        return sorted(v)
+
+
+class Pretrain(_Model):
+    """ES pretraining of an entry: train the ES entry ``from`` first, then transfer its network.
+
+    The ES phase's env steps and training seconds are charged to the pretrained run: its curve
+    starts at t=0 with the ES phase and the fine-tuning phase continues the same clocks.
+    """
+
+    source: str = Field(alias="from", min_length=1)
+    timesteps: int | None = Field(default=None, gt=0)
+    seconds: float | None = Field(default=None, gt=0)
+    hyperparams: dict[str, Any] = Field(default_factory=dict)
+    transfer: dict[str, Any] = Field(default_factory=dict)
+    fine_tune_defaults: bool = True
+    prefill_steps: int = Field(default=0, ge=0)
+    counts_toward_budget: bool = True
+
+    @model_validator(mode="after")
+    def _budget(self) -> Pretrain:
+        if self.timesteps is None and self.seconds is None:
+            raise ValueError("give the ES phase's timesteps and/or seconds, e.g. timesteps: 200000")
+        return self
+
+
+class VecNormalizeSpec(_Model):
+    """Wrap the training VecEnv in SB3's ``VecNormalize`` (keyword arguments of it)."""
+
+    norm_obs: bool = True
+    norm_reward: bool = False
+    clip_obs: float = Field(default=10.0, gt=0)
+    clip_reward: float = Field(default=10.0, gt=0)
+    gamma: float = Field(default=0.99, gt=0, le=1)
+
+
+class AlgorithmEntry(_Model):
+    """One named algorithm configuration of the comparison."""
+
+    algo: str = Field(min_length=1)
+    policy: str = "MlpPolicy"
+    hyperparams: dict[str, Any] = Field(default_factory=dict)
+    policy_kwargs: dict[str, Any] = Field(default_factory=dict)
+    n_envs: int = Field(default=1, gt=0)
+    env_kwargs: dict[str, Any] = Field(default_factory=dict)
+    vec_normalize: VecNormalizeSpec | None = None
+    pretrain: Pretrain | None = None
+    budget: Budget | None = None
+    grid: dict[str, list[Any]] = Field(default_factory=dict)
+    label: str | None = None
+
+    @field_validator("grid")
+    @classmethod
+    def _grid_values(cls, v: dict[str, list[Any]]) -> dict[str, list[Any]]:
+        for key, values in v.items():
+            if not values:
+                raise ValueError(f"grid key {key!r} has no values; give a non-empty list")
+            if len({repr(x) for x in values}) != len(values):
+                raise ValueError(f"grid key {key!r} repeats a value: {values}")
+        return v
+
+
+class Executor(_Model):
+    """Where runs execute: ``local`` processes, ``jobs`` at a time, or ``ray`` tasks (``address``)."""
+
+    kind: Literal["local", "ray"] = "local"
+    jobs: int = Field(default=1, gt=0)
+    threads_per_run: int = Field(default=1, gt=0)
+    address: str | None = None
+
+
+class Protocol(_Model):
+    """A whole comparison: env, algorithms, seeds, budget, evaluation, threshold, executor."""
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    env: EnvSpec
+    algorithms: dict[str, AlgorithmEntry] = Field(min_length=1)
+    seeds: list[int] = Field(min_length=1)
+    budget: Budget
+    eval: EvalSchedule
+    threshold: Threshold = Field(default_factory=Threshold)
+    executor: Executor = Field(default_factory=Executor)
+    save_models: bool = False
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v: str) -> str:
+        if not _NAME.match(v):
+            raise ValueError(
+                f"name {v!r} must start with a letter and hold only letters, digits, '_', '-', '.'"
+            )
+        return v
+
+    @field_validator("seeds", mode="before")
+    @classmethod
+    def _seeds(cls, v: Any) -> Any:
+        if isinstance(v, int) and not isinstance(v, bool):
+            if v <= 0:
+                raise ValueError(f"a seed count must be >= 1, got {v}; or give a list of seeds")
+            return list(range(v))
+        return v
+
+    @field_validator("seeds")
+    @classmethod
+    def _distinct(cls, v: list[int]) -> list[int]:
+        if len(set(v)) != len(v):
+            raise ValueError(f"seeds must be distinct, got {v}")
+        if any(s < 0 for s in v):
+            raise ValueError(f"seeds must be >= 0, got {v}")
+        return v
+
+    @field_validator("algorithms")
+    @classmethod
+    def _entry_names(cls, v: dict[str, AlgorithmEntry]) -> dict[str, AlgorithmEntry]:
+        for key in v:
+            if not _NAME.match(key):
+                raise ValueError(
+                    f"entry name {key!r} must start with a letter and hold only letters, "
+                    "digits, '_', '-', '.'"
+                )
+        return v

@@ -1,0 +1,152 @@
+"""Resume after ``kill -9``: finished runs are kept, interrupted ones redone, nothing duplicated."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from support.protocol_helpers import write
+
+from es_bench.cli import main
+from es_bench.protocols.store import Store
+
+PROTOCOL = """\
+name: resume
+env: {id: CartPole-v1}
+seeds: [0, 1, 2]
+budget: {timesteps: 2000}
+eval: {every_steps: 250, episodes: 2}
+threshold: {fraction: 0.25, reference: {random: 20, optimal: 500}}
+algorithms:
+  dqn:
+    algo: DQN
+    hyperparams: {learning_starts: 100, buffer_size: 2000, train_freq: 2}
+    policy_kwargs: {net_arch: [16]}
+"""
+
+
+def _progress(db: Path) -> tuple[int, int]:
+    """(finished runs, eval rows of unfinished runs), read as another process would."""
+    if not db.exists():
+        return 0, 0
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5)
+        try:
+            finished = con.execute("SELECT COUNT(*) FROM runs WHERE status='finished'").fetchone()[0]
+            partial = con.execute(
+                "SELECT COUNT(*) FROM curve JOIN runs USING (run_id) WHERE status='running'"
+            ).fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.OperationalError:  # tables not created yet
+        return 0, 0
+    return finished, partial
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out += [int(x) for x in (task / "children").read_text().split()]
+    return out
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_kill_9_then_resume(tmp_path, jobs):
+    path = write(tmp_path, PROTOCOL)
+    out = tmp_path / "run"
+    db = out / "store.sqlite"
+    cmd = [
+        sys.executable,
+        "-m",
+        "es_bench.cli",
+        "run",
+        str(path),
+        "--out",
+        str(out),
+        "--jobs",
+        str(jobs),
+        "--quiet",
+        "--no-report",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    workers: list[int] = []
+    deadline = time.monotonic() + 120
+    try:
+        # kill once a run has finished and another is half-way through its curve
+        while time.monotonic() < deadline:
+            finished, partial = _progress(db)
+            if finished >= 1 and partial >= 2:
+                break
+            assert proc.poll() is None, proc.stderr.read().decode()
+            time.sleep(0.05)
+        else:
+            pytest.fail("the run never got half-way")
+        workers = _children(proc.pid) if jobs > 1 else []
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.stderr.close()
+    # workers die with their parent (PR_SET_PDEATHSIG): nobody keeps writing
+    time.sleep(0.5)
+    for pid in workers:
+        stat = Path(f"/proc/{pid}/stat")
+        assert not stat.exists() or stat.read_text().split(") ")[1][0] == "Z", f"orphan worker {pid}"
+
+    with Store(out) as store:
+        before = {r.run_id: r for r in store.runs()}
+        done_before = {k for k, r in before.items() if r.status == "finished"}
+        interrupted = {k for k, r in before.items() if r.status == "running"}
+        kept_curves = {k: store.curve(k) for k in done_before}
+    assert done_before and interrupted
+
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--no-report"]) == 0
+
+    with Store(out) as store:
+        runs = {r.run_id: r for r in store.runs()}
+        assert set(runs) == set(before) and len(runs) == 3
+        assert all(r.status == "finished" for r in runs.values())
+        for k in done_before:  # never redone, never lost
+            assert runs[k].attempts == 1 and runs[k].session_id == 1
+            assert store.curve(k) == kept_curves[k]
+        for k in interrupted:  # redone from scratch in the second session
+            assert runs[k].attempts == 2 and runs[k].session_id == 2
+        for k in runs:
+            curve = store.curve(k)
+            assert [p.eval_index for p in curve] == list(range(len(curve)))
+            assert [p.timesteps for p in curve] == list(range(0, 2001, 250))
+        assert set(store.final_metrics()) == set(runs)
+        assert all(len(v) == 1 for v in store.thresholds().values())
+        con = store._conn
+        assert con.execute("SELECT COUNT(*) FROM final").fetchone()[0] == 3
+        assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+
+
+def test_fresh_starts_over(tmp_path):
+    path = write(tmp_path, PROTOCOL.replace("seeds: [0, 1, 2]", "seeds: [0]").replace("2000}", "500}"))
+    out = tmp_path / "run"
+    args = ["run", str(path), "--out", str(out), "--quiet", "--no-report"]
+    assert main(args) == 0
+    assert main([*args, "--fresh"]) == 0
+    with Store(out) as store:
+        assert len(store.sessions()) == 1
+        assert [r.attempts for r in store.runs()] == [1]
+
+
+def test_second_invocation_is_locked_out(tmp_path, capsys):
+    from es_bench.protocols.execution.runner import run_dir_lock
+
+    path = write(tmp_path, PROTOCOL)
+    out = tmp_path / "run"
+    with run_dir_lock(out):
+        # flock locks belong to the open file description: a second open conflicts, even here
+        code = main(["run", str(path), "--out", str(out), "--quiet", "--no-report"])
+    assert code == 2
+    assert "another es-bench run" in capsys.readouterr().err

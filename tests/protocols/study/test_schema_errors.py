@@ -1,0 +1,232 @@
+"""Bad protocol files: one line naming the file, the field path and the fix; exit code 2."""
+
+from __future__ import annotations
+
+import pytest
+from support.protocol_helpers import BASE, ES_BASE, write
+
+from es_bench.cli import main
+from es_bench.protocols.study.loader import ProtocolError, load_protocol
+
+
+def _sub(old: str, new: str, base: str = BASE) -> str:
+    assert old in base, old
+    return base.replace(old, new, 1)
+
+
+# (id, protocol text, expected substring of the message after "<file>")
+BAD = [
+    ("malformed-yaml", "name: tiny\nenv: {id: CartPole-v1\nseeds: [0]\n", ":3: malformed YAML"),
+    ("duplicate-key", BASE + "seeds: [3]\n", ":18: key 'seeds' is given twice"),
+    ("not-a-mapping", "- a\n- b\n", ":1: a protocol is a mapping"),
+    ("empty-file", "", "got an empty file"),
+    (
+        "unknown-top-key",
+        _sub("budget: {", "budgett: {"),
+        ":4: budgett: unknown key 'budgett'; did you mean 'budget'?",
+    ),
+    (
+        "top-level-grid",
+        BASE + "grid: {ppo: {learning_rate: [1, 2]}}\n",
+        "grid: unknown key 'grid'; a grid belongs to one entry: move it to algorithms.<name>.grid",
+    ),
+    (
+        "unknown-entry-key",
+        _sub("    hyperparams: {learning_starts", "    hyperparameters: {learning_starts"),
+        ":11: algorithms.dqn.hyperparameters: unknown key 'hyperparameters'; the key is `hyperparams`",
+    ),
+    (
+        "hyperparam-on-entry",
+        _sub("    algo: DQN\n", "    algo: DQN\n    gamma: 0.9\n"),
+        "algorithms.dqn.gamma: unknown key 'gamma'; hyperparameters go under `hyperparams:`",
+    ),
+    (
+        "unknown-nested-key",
+        _sub("eval: {every_steps: 300,", "eval: {every_step: 300,"),
+        "eval.every_step: unknown key 'every_step'; did you mean 'every_steps'?",
+    ),
+    (
+        "unknown-hyperparam",
+        _sub("learning_starts: 100", "learning_strats: 100"),
+        ":11: algorithms.dqn.hyperparams.learning_strats: unknown hyperparameter of DQN; "
+        "did you mean 'learning_starts'?",
+    ),
+    (
+        "reserved-hyperparam",
+        _sub("learning_starts: 100", "seed: 3"),
+        "algorithms.dqn.hyperparams.seed: 'seed' is not a hyperparameter here; seeds come from",
+    ),
+    (
+        "wrong-type",
+        _sub("timesteps: 600", "timesteps: lots"),
+        ":4: budget.timesteps: expected an integer, got 'lots'",
+    ),
+    (
+        "negative-budget",
+        _sub("timesteps: 600", "timesteps: -600"),
+        ":4: budget.timesteps: must be > 0, got -600",
+    ),
+    ("empty-budget", _sub("budget: {timesteps: 600}", "budget: {}"), "budget: give timesteps"),
+    (
+        "missing-env",
+        _sub("env: {id: CartPole-v1}\n", ""),
+        "env: required key 'env' is missing",
+    ),
+    (
+        "unknown-env",
+        _sub("CartPole-v1", "CartPol-v1"),
+        ":2: env.id: unknown env id 'CartPol-v1'; did you mean 'CartPole-v1'?",
+    ),
+    (
+        "unknown-algorithm",
+        _sub("algo: DQN", "algo: DQNN"),
+        ":10: algorithms.dqn.algo: unknown algorithm 'DQNN'; did you mean 'DQN'?",
+    ),
+    (
+        "unknown-policy",
+        _sub("    algo: DQN\n", "    algo: DQN\n    policy: MlpPolcy\n"),
+        "algorithms.dqn.policy: unknown policy 'MlpPolcy' for DQN; did you mean 'MlpPolicy'?",
+    ),
+    (
+        "unknown-activation",
+        _sub("activation_fn: Tanh", "activation_fn: Tanhh"),
+        "algorithms.dqn.policy_kwargs: activation_fn: 'Tanhh' is not in torch.nn or torch.optim; "
+        "did you mean 'Tanh'?",
+    ),
+    (
+        "eval-both",
+        _sub("every_steps: 300,", "every_steps: 300, every_seconds: 5,"),
+        ":5: eval: give exactly one of every_steps and every_seconds",
+    ),
+    ("duplicate-seeds", _sub("seeds: [0, 1]", "seeds: [0, 0]"), "seeds: seeds must be distinct"),
+    (
+        "fraction-range",
+        _sub("fractions: [0.05, 0.25]", "fractions: [1.5]"),
+        "threshold.fractions: each fraction must be in (0, 1], got 1.5",
+    ),
+    (
+        "no-reference",
+        _sub(", reference: {random: 20, optimal: 500}", ""),
+        "threshold.reference: es_bench has no reference scores for 'CartPole-v1'; give them",
+    ),
+    (
+        "empty-grid",
+        _sub("learning_rate: [3.0e-4, 1.0e-3]", "learning_rate: []"),
+        "algorithms.ppo.grid: grid key 'learning_rate' has no values",
+    ),
+    (
+        "grid-unknown-hyperparam",
+        _sub("grid: {learning_rate:", "grid: {learnin_rate:"),
+        "algorithms.ppo.grid.learnin_rate: unknown hyperparameter of PPO; did you mean 'learning_rate'?",
+    ),
+    (
+        "bad-entry-name",
+        _sub("  dqn:\n", "  9dqn:\n"),
+        "algorithms: entry name '9dqn' must start with a letter",
+    ),
+    (
+        "executor-kind",
+        _sub("executor: {jobs: 1}", "executor: {kind: slurm}"),
+        "executor.kind: expected one of 'local' or 'ray', got 'slurm'",
+    ),
+]
+
+ES_BAD = [
+    (
+        "pretrain-unknown-source",
+        _sub("from: es,", "from: ess,", ES_BASE),
+        "algorithms.es_dqn.pretrain.from: no algorithm entry named 'ess'; did you mean 'es'?",
+    ),
+    (
+        "pretrain-not-es",
+        _sub("from: es,", "from: dqn,", ES_BASE),
+        "pretraining starts from an ESAlgo entry, but 'dqn' is DQN",
+    ),
+    (
+        "pretrain-no-budget",
+        _sub("pretrain: {from: es, timesteps: 1000}", "pretrain: {from: es}", ES_BASE),
+        "algorithms.es_dqn.pretrain: give the ES phase's timesteps and/or seconds",
+    ),
+    (
+        "pretrain-whole-budget",
+        _sub("timesteps: 1000}", "timesteps: 5000}", ES_BASE),
+        "algorithms.es_dqn.pretrain.timesteps: the ES phase (5000 steps) uses the whole budget",
+    ),
+    (
+        "pretrain-transfer-option",
+        _sub("timesteps: 1000}", "timesteps: 1000, transfer: {update_obs_stat: true}}", ES_BASE),
+        "algorithms.es_dqn.pretrain.transfer.update_obs_stat: not an option of es_to_dqn; "
+        "did you mean 'update_obs_stats'?",
+    ),
+    (
+        "pretrain-target",
+        _sub("  es_dqn:\n    algo: DQN", "  es_dqn:\n    algo: SAC", ES_BASE),
+        "algorithms.es_dqn.algo: ES pretraining can transfer into DQN, PPO, not SAC",
+    ),
+    (
+        "es-unknown-hyperparam",
+        _sub("sigma: 0.05", "sigmaa: 0.05", ES_BASE),
+        "algorithms.es.hyperparams.sigmaa: unknown hyperparameter of ESAlgo; did you mean 'sigma'?",
+    ),
+]
+
+
+def _check_line(tmp_path, capsys, text: str, expected: str) -> None:
+    path = write(tmp_path, text)
+    code = main(["validate", str(path)])
+    captured = capsys.readouterr()
+    assert code == 2
+    err = captured.err.strip()
+    assert "\n" not in err, err
+    assert "Traceback" not in err
+    assert err.startswith(f"es-bench: error: {path}"), err
+    assert expected in err, err
+
+
+@pytest.mark.parametrize(("case", "text", "expected"), BAD, ids=[b[0] for b in BAD])
+def test_bad_protocol(tmp_path, capsys, case, text, expected):
+    _check_line(tmp_path, capsys, text, expected)
+
+
+@pytest.mark.parametrize(("case", "text", "expected"), ES_BAD, ids=[b[0] for b in ES_BAD])
+def test_bad_es_protocol(tmp_path, capsys, case, text, expected):
+    pytest.importorskip("es_bench.algos.es_algo")
+    _check_line(tmp_path, capsys, text, expected)
+
+
+def test_missing_file(tmp_path, capsys):
+    code = main(["validate", str(tmp_path / "nope.yaml")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.strip() == f"es-bench: error: {tmp_path / 'nope.yaml'}: no such file; check the path"
+
+
+def test_missing_file_suggests_neighbour(tmp_path, capsys):
+    write(tmp_path, BASE, "flappy.yaml")
+    code = main(["validate", str(tmp_path / "flapy.yaml")])
+    assert code == 2
+    assert f"did you mean {tmp_path / 'flappy.yaml'}?" in capsys.readouterr().err
+
+
+def test_error_carries_field_and_line(tmp_path):
+    path = write(tmp_path, _sub("n_epochs: 2", "n_epochz: 2"))
+    with pytest.raises(ProtocolError) as info:
+        load_protocol(path)
+    assert info.value.loc == ("algorithms", "ppo", "hyperparams", "n_epochz")
+    assert info.value.line == 15
+
+
+def test_valid_base(tmp_path, capsys):
+    assert main(["validate", str(write(tmp_path, BASE))]) == 0
+    out = capsys.readouterr().out
+    assert "ok: tiny, env CartPole-v1, 6 runs" in out
+    assert "ppo: PPO, 2 grid point(s) x 2 seed(s)" in out
+
+
+def test_yaml_floats_and_algo_case(tmp_path):
+    text = _sub("learning_rate: [3.0e-4, 1.0e-3]", "learning_rate: [3e-4, 1e-3]")
+    text = _sub("algo: PPO", "algo: ppo", text)
+    loaded = load_protocol(write(tmp_path, text))
+    ppo = loaded.protocol.algorithms["ppo"]
+    assert ppo.grid["learning_rate"] == [3e-4, 1e-3]
+    assert ppo.algo == "PPO"

@@ -1,0 +1,162 @@
+"""A small run directory with synthetic-but-real-schema results, written via the Store API.
+
+Every run is evaluated at t = 0, 10, ..., 100 training seconds (1000 env steps per second, 2 CPU
+seconds per second) with return ``k * t / 100`` for a per-seed integer slope ``k``, so every
+statistic is computable by hand:
+
+    entry  grid        slopes k (seeds 0..3)   final returns   time to 5 (25%)   time to 10 (50%)
+    es     sigma=0.01  10, 20, 30, 40          10 20 30 40     50 30 20 20       100 50 40 30
+    es     sigma=0.1   0, 1, 2, 30             0 1 2 30        -  -  -  20       -   -  -  40
+    dqn    -           5, 6, 7, 8              5 6 7 8         100 90 80 70      never
+    es_dqn (pretrained from es, 20 s / 20,000 steps of ES charged)
+                       9, 10, 11, 12           9 10 11 12      60 50 50 50       -  100 100 90
+
+plus one failed dqn run (seed 4). Thresholds: random 0, optimal 20 -> 25% = 5, 50% = 10.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from es_bench.protocols.store import (
+    CurvePoint,
+    FinalMetrics,
+    RunRecord,
+    Store,
+    ThresholdRecord,
+)
+
+SEEDS = (0, 1, 2, 3)
+TIMES = tuple(range(0, 101, 10))
+FRACTIONS = {0.25: 5.0, 0.5: 10.0}
+GROUPS = [  # entry, algo, grid_index, grid_point, pretrain_from, slopes
+    ("es", "ESAlgo", 0, {"sigma": 0.01}, None, (10, 20, 30, 40)),
+    ("es", "ESAlgo", 1, {"sigma": 0.1}, None, (0, 1, 2, 30)),
+    ("dqn", "DQN", 0, {}, None, (5, 6, 7, 8)),
+    ("es_dqn", "DQN", 0, {}, "es", (9, 10, 11, 12)),
+]
+PROTOCOL = {
+    "name": "tiny-synthetic",
+    "description": "Synthetic results for the report tests.",
+    "env": {"id": "FlappyBird-v0", "kwargs": {}},
+    "seeds": list(SEEDS),
+    "budget": {"timesteps": None, "seconds": 100.0},
+    "threshold": {"fractions": [0.25, 0.5], "reference": {"random": 0.0, "optimal": 20.0}},
+    "algorithms": {
+        "es": {"algo": "ESAlgo", "grid": {"sigma": [0.01, 0.1]}, "budget": None, "pretrain": None},
+        "dqn": {"algo": "DQN", "grid": {}, "budget": None, "pretrain": None},
+        "es_dqn": {
+            "algo": "DQN",
+            "grid": {},
+            "budget": None,
+            "pretrain": {
+                "from": "es",
+                "timesteps": 20000,
+                "seconds": None,
+                "counts_toward_budget": True,
+            },
+        },
+    },
+}
+PROVENANCE = {  # the layout of es_bench.protocols.execution.provenance.collect()
+    "es_bench": "0.1.0",
+    "python": "3.12.0",
+    "packages": {"numpy": "2.0"},
+    "git": {"commit": "0123456789abcdef0123", "dirty": False},
+    "machine": {
+        "hostname": "h",
+        "cpu": "Synthetic CPU",
+        "cpu_count": 4,
+        "usable_cores": 2,
+        "memory_gib": 8.0,
+    },
+    "jobs": 2,
+    "threads_per_run": 1,
+}
+COMMAND = "es-bench run protocols/quick/tiny.yaml --out runs/tiny"
+
+
+def _returns(k: int) -> list[float]:
+    return [k * t / 100 for t in TIMES]
+
+
+def build(run_dir: Path, *, name: str = PROTOCOL["name"], env_id: str = "FlappyBird-v0") -> Path:
+    """Write the synthetic run directory and return it."""
+    protocol = json.loads(json.dumps(PROTOCOL))
+    protocol["name"] = name
+    protocol["env"]["id"] = env_id
+    with Store(run_dir, create=True) as store:
+        store.init_protocol(
+            name=name,
+            protocol_hash=hashlib.sha256(json.dumps(protocol).encode()).hexdigest(),
+            yaml_text="# synthetic\n",
+            resolved=protocol,
+            source_path="protocols/quick/tiny.yaml",
+        )
+        session = store.begin_session(COMMAND, PROVENANCE)
+        records = []
+        for entry, algo, gi, gp, pre, slopes in GROUPS:
+            for seed, k in zip(SEEDS, slopes, strict=True):
+                cfg = {"entry": entry, "grid": gp, "seed": seed, "env": {"id": env_id}, "k": k}
+                rid = hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
+                records.append(
+                    (RunRecord(rid, f"{entry} seed={seed}", entry, algo, seed, gi, gp, pre, cfg), k)
+                )
+        failed_cfg = {"entry": "dqn", "seed": 4}
+        failed = RunRecord("failed-dqn-4", "dqn seed=4", "dqn", "DQN", 4, 0, {}, None, failed_cfg)
+        store.register_runs([r for r, _ in records] + [failed])
+        for rec, k in records:
+            attempt = store.claim_run(rec.run_id, session)
+            returns = _returns(k)
+            pre_s = 20.0 if rec.pretrain_from else 0.0
+            for i, (t, ret) in enumerate(zip(TIMES, returns, strict=True)):
+                phase = "pretrain" if rec.pretrain_from and t < pre_s else "train"
+                store.add_eval(
+                    rec.run_id,
+                    attempt,
+                    CurvePoint(
+                        rec.run_id,
+                        i,
+                        phase,
+                        1000 * t,
+                        float(t),
+                        2.0 * t,
+                        1.5 * t,
+                        ret,
+                        0.5,
+                        10,
+                        50.0,
+                        (ret - 0.5, ret + 0.5),
+                    ),
+                )
+            thresholds = []
+            for frac, value in FRACTIONS.items():
+                hit = next((i for i, r in enumerate(returns) if r >= value), None)
+                t = TIMES[hit] if hit is not None else TIMES[-1]
+                thresholds.append(
+                    ThresholdRecord(
+                        rec.run_id, frac, value, hit is not None, float(t), 1000 * t, 2.0 * t, hit
+                    )
+                )
+            final = FinalMetrics(
+                rec.run_id,
+                returns[-1],
+                0.5,
+                100_000,
+                100.0,
+                200.0,
+                150.0,
+                int(1000 * pre_s),
+                pre_s,
+                sum(returns) / len(returns),
+                sum(returns) / len(returns),
+                len(TIMES),
+                "seconds",
+            )
+            store.finish_run(rec.run_id, attempt, final, thresholds)
+        attempt = store.claim_run(failed.run_id, session)
+        store.fail_run(failed.run_id, attempt, "RuntimeError: boom\nTraceback...")
+        store.end_session(session)
+    return run_dir
