@@ -11,6 +11,9 @@ Usage::
 
 A "frame" is one game frame at 30 fps: es_bench plays 4 frames per agent step (frame_skip=4),
 flappy-bird-gymnasium plays 1 frame per step.
+
+The workers run in this script's folder, so ``PYTHONPATH`` (or the installed package) decides
+which es_bench is measured, whatever the current directory; the table says which one it was.
 """
 
 from __future__ import annotations
@@ -65,16 +68,23 @@ else:
         if time.perf_counter() - t0 > seconds:
             break
 elapsed = time.perf_counter() - t0
-print(json.dumps({"kind": kind, "frames_per_s": steps * frames_per_step / elapsed}))
+where = None if kind == "peer" else os.path.dirname(os.path.dirname(es_bench.__file__))
+print(json.dumps({"kind": kind, "frames_per_s": steps * frames_per_step / elapsed, "es_bench": where}))
 """
 
 
-def measure(kind: str, seconds: float, core: int) -> float:
-    """Run one measurement in a fresh process pinned to ``core``; returns frames per second."""
+def measure(kind: str, seconds: float, core: int) -> tuple[float, str | None]:
+    """Run one measurement in a fresh process pinned to ``core``.
+
+    Returns frames per second and the folder es_bench was imported from (``None`` for the peer).
+    """
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    # `python -c` puts the current directory first on sys.path: run where no es_bench is
     out = subprocess.run([sys.executable, "-c", WORKER, kind, str(seconds), str(core)],
-                         capture_output=True, text=True, env=env, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])["frames_per_s"]
+                         capture_output=True, text=True, env=env, check=True,
+                         cwd=os.path.dirname(os.path.abspath(__file__)))
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    return result["frames_per_s"], result["es_bench"]
 
 
 def main() -> None:
@@ -87,14 +97,18 @@ def main() -> None:
     args = parser.parse_args()
     kinds = ["peer", "scalar", f"vector={args.num_envs}"]
     results: dict[str, list[float]] = {k: [] for k in kinds}
+    trees: set[str] = set()
     for _ in range(args.repeats):  # interleaved, so machine noise hits every kind alike
         for kind in kinds:
-            results[kind].append(measure(kind, args.seconds, args.core))
+            frames_per_s, tree = measure(kind, args.seconds, args.core)
+            results[kind].append(frames_per_s)
+            trees.update([tree] if tree else [])
     peer = statistics.median(results["peer"])
     labels = {"peer": "flappy-bird-gymnasium (peer, 1 frame/step)",
               "scalar": "es_bench FlappyBird-v0, gym.make (4 frames/step)",
               kinds[2]: f"es_bench FlappyBird-v0, gym.make_vec num_envs={args.num_envs}"}
-    print(f"one core (core {args.core}), {args.repeats} runs of {args.seconds:.0f} s each, median\n")
+    print(f"one core (core {args.core}), {args.repeats} runs of {args.seconds:.0f} s each, median; "
+          f"es_bench from {', '.join(sorted(trees))}\n")
     print("| env | frames/s (median) | min - max | vs peer |")
     print("|---|---:|---:|---:|")
     for kind in kinds:

@@ -13,9 +13,10 @@ Keyword arguments are the v5 constructor's (``forward_reward_weight``, ``ctrl_co
 rendering ones (``render_mode``, ``width``, ``height``, ``camera_id``, ...); an unknown name
 raises :class:`es_bench.errors.ConfigError` with the closest valid names.
 
-The study (which used Brax's versions of these tasks) reports "max" returns HalfCheetah 8000,
-Hopper 2500 and Walker2d 5000; they are the ``optimal`` reference scores. ``mujoco`` is
-imported only when an env is built.
+The study ("Evolution Strategies for Deep RL pretraining", which used Brax's versions of these
+tasks) reports "max" returns HalfCheetah 8000, Hopper 2500 and Walker2d 5000; they are the
+``optimal`` reference scores (:func:`references`). ``mujoco`` is imported only when an env is
+built.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from es_bench.envs.reference import ReferenceScores, add_reference, measured_random
+from es_bench.envs.scores import ReferenceScores, measured_random
 from es_bench.errors import bad_value, missing_dependency
 
 HALF_CHEETAH_ID = "es_bench/HalfCheetah-v0"
@@ -76,6 +77,8 @@ _MUJOCO_ENV_KWARGS = (
 
 
 def _env_class(task: MujocoTask) -> type[gym.Env]:
+    # mujoco is a heavy optional dependency (the "mujoco" extra): imported only when an env is
+    # built, so that `import es_bench` works, and stays fast, without it
     try:
         import mujoco  # noqa: F401
     except ImportError as e:
@@ -165,16 +168,19 @@ def make_walker2d(**kwargs: Any) -> gym.Env:
 
 
 _OPTIMAL_SOURCE = (
-    "the study's 'max' return for {name} (Brax version of the task; es_bench DESIGN.md "
-    "section 4), used as-is for Gymnasium's v5 task"
+    "the 'max' return the study reports for {name} (Evolution Strategies for Deep RL "
+    "pretraining; Brax version of the task), used as-is for Gymnasium's v5 task"
 )
 
-for _task in TASKS.values():
-    add_reference(
+
+def references() -> tuple[ReferenceScores, ...]:
+    """The reference scores of the MuJoCo tasks (collected by :mod:`es_bench.envs.reference`)."""
+    return tuple(
         ReferenceScores(
-            _task.env_id,
-            *measured_random(_task.env_id),
-            _task.optimal,
-            _OPTIMAL_SOURCE.format(name=_task.class_name.removesuffix("Env")),
+            task.env_id,
+            *measured_random(task.env_id),
+            task.optimal,
+            _OPTIMAL_SOURCE.format(name=task.class_name.removesuffix("Env")),
         )
+        for task in TASKS.values()
     )

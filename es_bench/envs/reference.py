@@ -1,74 +1,38 @@
 """Reference scores (``random`` and ``optimal`` returns, with sources) for every registered env.
 
 Protocols use them for "X% of optimal": ``threshold = random + X * (optimal - random)``.
+
+Each env module says what its reference scores are (a ``references()`` function); this module
+collects them, so the imports go one way: here -> env modules -> :mod:`es_bench.envs.scores`.
+The scores are built on first use (they read ``data/random_scores.json`` and compute the
+Flappy Bird optimum), not on import.
 """
 
 from __future__ import annotations
 
-import json
-import math
-from dataclasses import dataclass
-from importlib import resources
+from functools import lru_cache
 
+from es_bench.envs import mujoco
+from es_bench.envs.atari import reference as atari_reference
+from es_bench.envs.flappy import reference as flappy_reference
+from es_bench.envs.scores import RANDOM_SCORES_FILE, ReferenceScores, canonical_id, measured_random
 from es_bench.errors import ConfigError
 
-# Measured random-policy returns, inside es_bench/envs; scripts/measure_random_scores.py writes it.
-RANDOM_SCORES_FILE = ("data", "random_scores.json")
+__all__ = [
+    "RANDOM_SCORES_FILE",
+    "ReferenceScores",
+    "all_reference_scores",
+    "measured_random",
+    "reference_scores",
+    "threshold_return",
+]
+
+_PROVIDERS = (atari_reference.references, flappy_reference.references, mujoco.references)
 
 
-@dataclass(frozen=True)
-class ReferenceScores:
-    """Reference returns of one environment.
-
-    Attributes:
-        env_id: The registered Gymnasium id.
-        random: Mean return of a uniformly random policy.
-        random_source: Where ``random`` comes from (script, episodes).
-        optimal: The optimal (or reference "max") return.
-        optimal_source: Where ``optimal`` comes from.
-    """
-
-    env_id: str
-    random: float
-    random_source: str
-    optimal: float
-    optimal_source: str
-
-
-_REFERENCES: dict[str, ReferenceScores] = {}
-
-
-def add_reference(ref: ReferenceScores) -> None:
-    """Register the reference scores of an environment (used by es_bench.envs modules)."""
-    _REFERENCES[ref.env_id] = ref
-
-
-def measured_random(env_id: str) -> tuple[float, str]:
-    """Return the measured random-policy return of ``env_id`` and its source line.
-
-    Reads ``es_bench/envs/data/random_scores.json``, which ``scripts/measure_random_scores.py``
-    writes (mean over its episodes, with the episode count, seed and es_bench version).
-
-    Args:
-        env_id: A registered id such as ``"es_bench/Hopper-v0"``.
-
-    Returns:
-        ``(mean, source)``; ``(nan, "not measured yet: ...")`` if the file has no entry.
-    """
-    try:
-        folder, name = RANDOM_SCORES_FILE
-        text = (resources.files("es_bench.envs") / folder / name).read_text()
-        entry = json.loads(text)["envs"][_canonical(env_id)]
-    except (FileNotFoundError, KeyError, json.JSONDecodeError):
-        return math.nan, "not measured yet: run scripts/measure_random_scores.py"
-    return float(entry["mean"]), (
-        f"uniform random policy, mean of {entry['episodes']} episodes (seed {entry['seed']}), "
-        f"scripts/measure_random_scores.py (es_bench {entry['es_bench_version']})"
-    )
-
-
-def _canonical(env_id: str) -> str:
-    return env_id.removeprefix("es_bench:")
+@lru_cache(maxsize=1)
+def _table() -> dict[str, ReferenceScores]:
+    return {ref.env_id: ref for provider in _PROVIDERS for ref in provider()}
 
 
 def reference_scores(env_id: str) -> ReferenceScores:
@@ -80,15 +44,15 @@ def reference_scores(env_id: str) -> ReferenceScores:
     Raises:
         ConfigError: If es_bench has no reference scores for ``env_id``.
     """
-    _load_all()
-    key = _canonical(env_id)
-    if key not in _REFERENCES:
-        known = ", ".join(sorted(_REFERENCES))
+    table = _table()
+    key = canonical_id(env_id)
+    if key not in table:
+        known = ", ".join(sorted(table))
         raise ConfigError(
             f"no reference scores for env {env_id!r}; known envs: {known} "
             "(or give the reference return explicitly in the protocol threshold)"
         )
-    return _REFERENCES[key]
+    return table[key]
 
 
 def threshold_return(env_id: str, fraction: float) -> float:
@@ -99,13 +63,5 @@ def threshold_return(env_id: str, fraction: float) -> float:
 
 def all_reference_scores() -> list[ReferenceScores]:
     """Return the reference scores of every es_bench env, sorted by id."""
-    _load_all()
-    return [_REFERENCES[k] for k in sorted(_REFERENCES)]
-
-
-def _load_all() -> None:
-    # Each env module registers its reference scores on import; importing them is cheap
-    # (no ALE/MuJoCo import happens at module level).
-    import es_bench.envs.atari
-    import es_bench.envs.flappy.reference
-    import es_bench.envs.mujoco  # noqa: F401
+    table = _table()
+    return [table[k] for k in sorted(table)]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from es_bench.envs import atari, mujoco  # import neither ale_py nor mujoco
 from es_bench.envs.flappy.constants import MAX_EPISODE_STEPS
 
 FLAPPY_ID = "FlappyBird-v0"
@@ -29,8 +30,6 @@ def _register_flappy() -> None:
 
 def _register_atari() -> None:
     """Register es_bench/Breakout-v0 and es_bench/BreakoutRAM-v0 (see es_bench.envs.atari)."""
-    from es_bench.envs import atari  # imports no ale_py
-
     _register(
         atari.BREAKOUT_ID,
         entry_point="es_bench.envs.atari:make_breakout",
@@ -46,8 +45,6 @@ def _register_atari() -> None:
 
 def _register_mujoco() -> None:
     """Register es_bench/HalfCheetah-v0, Hopper-v0, Walker2d-v0 (see es_bench.envs.mujoco)."""
-    from es_bench.envs import mujoco  # imports no mujoco
-
     for env_id, factory in (
         (mujoco.HALF_CHEETAH_ID, "make_half_cheetah"),
         (mujoco.HOPPER_ID, "make_hopper"),

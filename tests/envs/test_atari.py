@@ -1,5 +1,6 @@
 """es_bench/Breakout-v0 and es_bench/BreakoutRAM-v0: preprocessing done once, spaces, vector env."""
 
+import re
 import subprocess
 import sys
 import warnings
@@ -7,11 +8,15 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env as gym_check
+from stable_baselines3.common.env_checker import check_env as sb3_check
 
 import es_bench  # noqa: F401
 from es_bench.errors import ConfigError, MissingDependencyError
 
-pytest.importorskip("ale_py")
+pytest.importorskip("ale_py")  # optional engine (the "atari" extra; installed by the "test" extra)
+
+from ale_py.env import AtariEnv
 
 from es_bench.envs.atari import (
     BREAKOUT_ID,
@@ -22,6 +27,11 @@ from es_bench.envs.atari import (
 )
 
 IDS = [BREAKOUT_ID, BREAKOUT_RAM_ID]
+# gymnasium.utils.env_checker.check_env's note on a wrapped env (after its colour code)
+WRAPPED_ENV_NOTE = (
+    r".*" + re.escape("WARN: The environment (<TimeLimit<OrderEnforcing<PassiveEnvChecker<")
+    + r".*" + re.escape(") is different from the unwrapped version (<AtariEnv<")
+)
 
 
 def frame_number(env) -> int:
@@ -87,8 +97,6 @@ def test_one_agent_step_advances_the_emulator_exactly_four_frames(env_id):
 
 
 def test_frame_skip_inside_ale_is_rejected():
-    from ale_py.env import AtariEnv
-
     with pytest.raises(ValueError, match="skipped twice"):
         AlePreprocessing(AtariEnv("breakout", obs_type="grayscale", frameskip=4))
 
@@ -143,13 +151,13 @@ def test_bad_kwargs_raise_config_error():
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_gymnasium_and_sb3_env_checkers(env_id):
-    from gymnasium.utils.env_checker import check_env as gym_check
-    from stable_baselines3.common.env_checker import check_env as sb3_check
-
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "env is wrapped" notes: we check the documented stack
+        warnings.simplefilter("error")  # any checker warning fails the test ...
+        # ... except Gymnasium's advice to check the raw env: es_bench's Breakout *is* the
+        # documented wrapper stack around ale_py's AtariEnv, so the wrapped env is the one to check
+        warnings.filterwarnings("ignore", message=WRAPPED_ENV_NOTE, category=UserWarning)
         gym_check(gym.make(env_id), skip_render_check=True)
-        sb3_check(gym.make(env_id), warn=False)
+        sb3_check(gym.make(env_id), warn=True)
 
 
 def test_resize_area_basic_properties():

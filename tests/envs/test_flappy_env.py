@@ -9,6 +9,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import es_bench  # noqa: F401  (registers the env)
 from es_bench.envs.flappy import constants as C
 from es_bench.envs.flappy.env import FlappyBirdEnv
+from es_bench.envs.flappy.planner import plan_episode
 from es_bench.envs.flappy.scalar_engine import ScalarFlappyEngine
 from es_bench.errors import ConfigError
 
@@ -26,12 +27,14 @@ def rollout(env, seed, actions):
     return np.array(out), np.array(rewards)
 
 
+@pytest.mark.filterwarnings("error")  # a checker warning fails the test
 def test_gymnasium_check_env_passes_with_render_checks():
     check_env(gym.make("FlappyBird-v0", render_mode="rgb_array").unwrapped)
 
 
+@pytest.mark.filterwarnings("error")
 def test_sb3_check_env_passes():
-    sb3_check_env(gym.make("FlappyBird-v0"))
+    sb3_check_env(gym.make("FlappyBird-v0"), warn=True)
 
 
 def test_also_reachable_with_module_prefix():
@@ -199,8 +202,6 @@ def test_reward_schemes(scheme, alive_reward, death_reward):
 
 
 def test_pipe_reward_is_added():
-    from es_bench.envs.flappy.planner import plan_episode
-
     plan = plan_episode(0, max_steps=120)
     env = FlappyBirdEnv()
     env.reset(seed=0)

@@ -6,6 +6,8 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import es_bench  # noqa: F401
+from es_bench.envs.flappy.engine import FlappyEngine
+from es_bench.envs.flappy.scalar_engine import ScalarFlappyEngine
 from es_bench.envs.flappy.vector import FlappyBirdVectorEnv
 from es_bench.errors import ConfigError
 
@@ -94,9 +96,6 @@ def test_scalar_and_vector_agree_while_passing_pipes(frame_skip, autoreset_mode)
 
 def test_batched_pipe_positions_equal_the_scalar_engine_floats():
     """Pipe x off screen too (below x = 2 PLE's repeated subtraction rounds)."""
-    from es_bench.envs.flappy.engine import FlappyEngine
-    from es_bench.envs.flappy.scalar_engine import ScalarFlappyEngine
-
     batched, scalar = FlappyEngine(1), ScalarFlappyEngine()
     batched.invincible = True
     rng = np.random.default_rng(0)

@@ -1,16 +1,19 @@
 """es_bench/HalfCheetah-v0, Hopper-v0, Walker2d-v0: Gymnasium's v5 tasks with kwargs passed on."""
 
+import re
 import sys
 import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env as gym_check
+from stable_baselines3.common.env_checker import check_env as sb3_check
 
 import es_bench  # noqa: F401
 from es_bench.errors import ConfigError, MissingDependencyError
 
-pytest.importorskip("mujoco")
+pytest.importorskip("mujoco")  # optional engine (the "mujoco" extra; installed by the "test" extra)
 
 from es_bench.envs.mujoco import (
     HALF_CHEETAH_ID,
@@ -22,6 +25,11 @@ from es_bench.envs.mujoco import (
 
 SHAPES = {HALF_CHEETAH_ID: (17, 6), HOPPER_ID: (11, 3), WALKER2D_ID: (17, 6)}
 V5_CLASS = {HALF_CHEETAH_ID: "HalfCheetahEnv", HOPPER_ID: "HopperEnv", WALKER2D_ID: "Walker2dEnv"}
+# gymnasium.utils.env_checker's notes on infinite Box bounds (after its colour code)
+INFINITE_BOUND_NOTES = [
+    r".*" + re.escape("WARN: A Box observation space minimum value is -infinity. This is probably too low."),
+    r".*" + re.escape("WARN: A Box observation space maximum value is infinity. This is probably too high."),
+]
 
 
 @pytest.mark.parametrize("env_id", list(TASKS))
@@ -39,13 +47,14 @@ def test_spaces_and_registration(env_id):
 
 @pytest.mark.parametrize("env_id", list(TASKS))
 def test_gymnasium_and_sb3_env_checkers(env_id):
-    from gymnasium.utils.env_checker import check_env as gym_check
-    from stable_baselines3.common.env_checker import check_env as sb3_check
-
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # unbounded Box warnings: v5's observation is unbounded
+        warnings.simplefilter("error")  # any checker warning fails the test ...
+        # ... except the notes on infinite bounds: Gymnasium's v5 observation spaces are
+        # Box(-inf, inf) by design (joint velocities and positions have no bound)
+        for note in INFINITE_BOUND_NOTES:
+            warnings.filterwarnings("ignore", message=note, category=UserWarning)
         gym_check(gym.make(env_id).unwrapped, skip_render_check=True)
-        sb3_check(gym.make(env_id), warn=False)
+        sb3_check(gym.make(env_id), warn=True)
 
 
 def test_paper_kwargs_are_passed_through():

@@ -1,8 +1,10 @@
 """Reference scores: every registered env has measured random and sourced optimal returns."""
 
+import importlib.util
 import json
 import math
 from importlib import resources
+from pathlib import Path
 
 import gymnasium as gym
 import pytest
@@ -65,6 +67,13 @@ def test_optimal_scores():
         assert ref.optimal == 30.5 and "human" in ref.optimal_source
 
 
+def test_sources_cite_the_study_or_the_code_never_design_notes():
+    for ref in all_reference_scores():
+        assert "DESIGN" not in ref.random_source + ref.optimal_source, ref.env_id
+    for env_id in PAPER_MAX:
+        assert "Evolution Strategies for Deep RL pretraining" in reference_scores(env_id).optimal_source
+
+
 def test_threshold_is_random_plus_fraction_of_the_gap():
     ref = reference_scores("es_bench/Hopper-v0")
     assert threshold_return("es_bench/Hopper-v0", 0.25) == pytest.approx(
@@ -80,9 +89,6 @@ def test_unknown_env_is_a_config_error():
 
 
 def test_the_script_measures_and_merges(tmp_path):
-    import importlib.util
-    from pathlib import Path
-
     path = Path(__file__).resolve().parents[2] / "scripts" / "measure_random_scores.py"
     spec = importlib.util.spec_from_file_location("measure_random_scores", path)
     script = importlib.util.module_from_spec(spec)

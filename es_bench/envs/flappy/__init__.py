@@ -1,1 +1,1 @@
-"""Flappy Bird: PLE physics in NumPy (batched) and pure Python (one bird)."""
+"""Flappy Bird: PLE's rules (``rules.py``), played in pure Python (one bird) or from NumPy tables."""

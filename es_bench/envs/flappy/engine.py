@@ -1,29 +1,16 @@
 """The batched Flappy Bird engine behind the vector env (``gym.make_vec("FlappyBird-v0")``).
 
 One :class:`FlappyEngine` holds the state of ``num_envs`` birds as NumPy arrays and advances all
-of them by one agent step in one call, with PLE's FlappyBird rules (see
-:mod:`es_bench.envs.flappy.constants`). The scalar env runs the same rules frame by frame in
-pure Python (:mod:`es_bench.envs.flappy.scalar_engine`); ``tests/envs/test_flappy_vector.py``
-checks that the two agree bit for bit.
-
-Per PLE frame, in PLE's order (the bird's motion itself is :func:`es_bench.envs.flappy.physics.bird_frame`):
-
-1. a flap (if the action is 1 and ``y > -48``) sets ``vel = 0`` and arms the thrust;
-2. collisions are checked on the positions of the previous frame: a pipe with
-   ``31 < x < 100`` kills the bird unless ``gap_top < y <= gap_top + 76``; a pipe with
-   ``83 <= x < 87`` scores +1 (exactly once per pipe, since pipes move 4 px per frame);
-   a pipe with ``x < -52`` is recycled to ``x = 397.6`` with a new gap;
-   ``y >= 380.48`` (ground) or ``y <= 0`` (ceiling) kills the bird;
-3. the bird moves: gravity ``vel += 1`` while ``vel < 10`` and no thrust is active; an armed
-   thrust adds ``-9`` once (so a flap gives ``vel = -8``), the frame after it has no gravity;
-   then ``y += vel``;
-4. pipes move ``x -= 4``.
+of them by one agent step in one call. The rules are those of :mod:`es_bench.envs.flappy.rules`
+(and :func:`es_bench.envs.flappy.physics.bird_frame` for the bird's motion), which the scalar
+env applies frame by frame in pure Python (:mod:`es_bench.envs.flappy.scalar_engine`);
+``tests/envs/test_flappy_vector.py`` checks that the two agree bit for bit.
 
 An agent step repeats its action for ``frame_skip`` frames (as PLE's ``frame_skip`` does, so a
 flap action flaps on every frame) and stops early when the bird dies. The engine computes a
-whole step at once from look-up tables (:mod:`es_bench.envs.flappy.tables`): bird y, pipe
-positions and the bird's motion state are small integers, and the death checks of all frames
-of a step are bit masks.
+whole step at once from look-up tables built from those rules
+(:mod:`es_bench.envs.flappy.tables`): bird y, pipe positions and the bird's motion state are
+small integers, and the death checks of all frames of a step are bit masks.
 
 Differences from PLE, on purpose: velocity and thrust are reset at every episode start (PLE keeps
 the velocity of the previous episode); gaps are drawn from each sub-env's own
@@ -40,10 +27,10 @@ import numpy as np
 
 from es_bench.envs.flappy import constants as C
 from es_bench.envs.flappy import tables as T
+from es_bench.envs.flappy.features import N_FEATURES, normalize_features
 from es_bench.envs.flappy.physics import state_code
+from es_bench.envs.flappy.rules import BIRD_START, draw_gaps
 
-REWARD_SCHEMES = ("paper", "original")
-N_FEATURES = 8
 DEFAULT_GAP_BLOCKS = 4  # blocks drawn per refill: a quarter of the random-draw calls
 
 
@@ -85,8 +72,15 @@ class FlappyEngine:
         self.frame_skip = int(frame_skip)
         self.reward_scheme = reward_scheme
         self._t = T.step_tables(self.frame_skip)
-        self._yb = np.full(n, int(C.BIRD_START_Y) + T.Y_BIAS, dtype=np.int64)
-        self._start_code = int(state_code(np.zeros(1), np.zeros(1, bool), np.ones(1, bool))[0])
+        self._reward = T.reward_table(self.frame_skip, reward_scheme)
+        self._scored = 1 << self.frame_skip  # reward index offset of a step that scored a pipe
+        # whether the rules' step reward is "reward without the pipe, plus 1", bit for bit
+        # (the paper scheme): then the reward needs one look-up fewer
+        self._pipe_adds = bool(np.array_equal(self._reward[self._scored:],
+                                              self._reward[: self._scored] + 1.0))
+        self._yb = np.full(n, T.START_Y, dtype=np.int64)
+        _, vel, thrust, flapped = BIRD_START
+        self._start_code = int(state_code(np.array([vel]), np.array([thrust]), np.array([flapped]))[0])
         self._code = np.full(n, self._start_code, dtype=np.intp)
         self._xb = np.tile(np.asarray(T.INITIAL_CODES, dtype=np.int64), (n, 1))
         self.pipe_gap_top = np.zeros((n, C.N_PIPES), dtype=np.int64)
@@ -170,7 +164,7 @@ class FlappyEngine:
         idx = np.asarray(indices, dtype=np.intp)
         if idx.size == 0:
             return
-        self._yb[idx] = int(C.BIRD_START_Y) + T.Y_BIAS
+        self._yb[idx] = T.START_Y
         self._code[idx] = self._start_code  # velocity 0, a flap armed: PLE starts with a flap
         self._xb[idx] = T.INITIAL_CODES
         self._next_pipe[idx] = 0
@@ -183,8 +177,7 @@ class FlappyEngine:
         rng = self._rngs[i]
         assert rng is not None
         # one draw of k blocks gives the same numbers as k draws of one block
-        self._gap_buffer[i] = rng.integers(C.PIPE_GAP_TOP_MIN, C.PIPE_GAP_TOP_MAX + 1,
-                                           size=self._gap_buffer.shape[1])
+        self._gap_buffer[i] = draw_gaps(rng, self._gap_buffer.shape[1])
         self._gap_next[i] = 0
 
     def _take_start_gaps(self, idx: np.ndarray) -> np.ndarray:
@@ -236,18 +229,23 @@ class FlappyEngine:
         n1 = self._rows3 + self._next_pipe
         x_next = self._xb.ravel()[n1]
         if self.invincible:
-            played = np.full(self.num_envs, self.frame_skip)
-            died = np.zeros(self.num_envs, dtype=bool)
+            dead = np.zeros(self.num_envs, dtype=t.played.dtype)
         else:
             at_y = case * T.ROW + self._yb
             at_gap = at_y - self.pipe_gap_top.ravel()[n1]
             dead = (t.gap[at_gap] & t.window[x_next]) | t.bounds[at_y]
-            played = t.played[dead]
-            died = dead != 0
+        played = t.played[dead]
+        died = dead != 0
+        passed = t.score_frame[x_next] < played
+        if self._pipe_adds:  # rules.step_reward, tabulated
+            reward = self._reward[dead] + passed
+        else:
+            reward = self._reward[dead + passed * self._scored]
         if partial:
             played = np.where(live, played, 0)
             died &= live
-        passed = t.score_frame[x_next] < played
+            passed &= live
+            reward = np.where(live, reward, 0.0)
         after = case * (self.frame_skip + 1) + played
         self._yb += t.dy[after]
         self._code = t.code[after]
@@ -255,13 +253,6 @@ class FlappyEngine:
         self.alive = self.alive & ~died if partial else ~died
         self.frames += played
         self.score += passed
-
-        if self.reward_scheme == "paper":
-            reward = np.where(died, -1.0, 0.1) + passed
-        else:  # +0.1 per frame that ends alive: the frames before the death frame
-            reward = 0.1 * (played - died) + passed - 5.0 * died
-        if partial:
-            reward = np.where(live, reward, 0.0)
         return reward, died, passed
 
     def _move_pipes(self, played: np.ndarray, next_flat: np.ndarray) -> None:
@@ -273,16 +264,16 @@ class FlappyEngine:
         pipe that did not move has ``x >= -56`` (so no test of ``played > 0`` is needed).
         """
         xb = self._xb
-        xb -= (10 * played)[:, None]
+        xb -= (T.CODE_STEP * played)[:, None]
         flat = xb.ravel()
         prev_flat = self._rows3 + self._before[self._next_pipe]
-        recycle = flat[prev_flat] + 10 < T.RECYCLE_BELOW_CODE
+        recycle = flat[prev_flat] < T.RECYCLE_BELOW_CODE - T.CODE_STEP
         if recycle.any():
             rows = np.flatnonzero(recycle)
             at = prev_flat[rows]
-            start = flat[at] + 10 * played[rows] - T.X_BIAS  # 2.5 * x at the start of the step
-            first = np.maximum((start - (T.RECYCLE_BELOW_CODE - T.X_BIAS)) // 10 + 1, 0)
-            flat[at] = T.RECYCLE_CODE - 10 * (played[rows] - first)  # moved after recycling
+            start = flat[at] + T.CODE_STEP * played[rows]  # its code at the start of the step
+            first = np.maximum((start - T.RECYCLE_BELOW_CODE) // T.CODE_STEP + 1, 0)  # recycled at
+            flat[at] = T.RECYCLE_CODE - T.CODE_STEP * (played[rows] - first)  # moved after recycling
             self.pipe_gap_top.ravel()[at] = self._take_gaps(rows)
         # the next pipe is the first, in cyclic order, whose right edge is ahead of the bird
         passed = flat[next_flat] <= T.PASSED_MAX_CODE
@@ -339,28 +330,6 @@ class FlappyEngine:
 
 
 _VEL_OF_CODE = T.vel_of_code()
-
-# Raw feature bounds (used for the observation space and the [-1, 1] scaling).
-RAW_LOW = np.array([-64.0, -9.0, -60.0, 25.0, 125.0, -60.0, 25.0, 125.0])
-RAW_HIGH = np.array([448.0, 10.0, 700.0, 192.0, 292.0, 700.0, 192.0, 292.0])
-# Scaling: (raw - centre) / half-range over the range the features take in play.
-_SCALE_LOW = np.array([0.0, -9.0, -26.0, 25.0, 125.0, -26.0, 25.0, 125.0])
-_SCALE_HIGH = np.array([404.48, 10.0, 571.0, 192.0, 292.0, 571.0, 192.0, 292.0])
-OBS_CENTRE = (_SCALE_LOW + _SCALE_HIGH) / 2
-OBS_HALF_RANGE = (_SCALE_HIGH - _SCALE_LOW) / 2
-
-
-def normalize_features(raw: np.ndarray) -> np.ndarray:
-    """Scale raw pixel-unit features to about ``[-1, 1]`` (exactly so over the play range)."""
-    return (raw - OBS_CENTRE) / OBS_HALF_RANGE
-
-
-def feature_bounds(normalize: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Low/high bounds of the observation space (float32), raw or normalized."""
-    if normalize:
-        return (normalize_features(RAW_LOW).astype(np.float32),
-                normalize_features(RAW_HIGH).astype(np.float32))
-    return RAW_LOW.astype(np.float32), RAW_HIGH.astype(np.float32)
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The scalar ``FlappyBird-v0`` environment (one bird, the batched engine with ``num_envs=1``)."""
+"""The scalar ``FlappyBird-v0`` environment: one bird on the pure-Python engine."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ import numpy as np
 from gymnasium import spaces
 
 from es_bench.envs.flappy import constants as C
-from es_bench.envs.flappy.engine import feature_bounds
+from es_bench.envs.flappy.features import feature_bounds
 from es_bench.envs.flappy.options import RENDER_MODES, check_options
+from es_bench.envs.flappy.render import FlappyRenderer
 from es_bench.envs.flappy.scalar_engine import ScalarFlappyEngine
 
 
@@ -18,15 +19,16 @@ class FlappyBirdEnv(gym.Env[np.ndarray, np.int64]):
     """Flappy Bird with PLE's physics, as used by the ES-vs-DQN study.
 
     One bird runs on :class:`~es_bench.envs.flappy.scalar_engine.ScalarFlappyEngine` (pure
-    Python, the same rules as the batched engine behind ``gym.make_vec``; a test keeps them
-    identical).
+    Python); ``gym.make_vec`` runs many on the batched NumPy engine
+    (:class:`~es_bench.envs.flappy.engine.FlappyEngine`). Both play by the rules of
+    :mod:`es_bench.envs.flappy.rules`, and a test keeps them identical.
 
     ## Description
-    A bird flies through an endless row of pipes. The game engine is a NumPy re-implementation
-    of the PyGame Learning Environment (PLE) ``FlappyBird`` game, the engine the paper used,
-    with PLE's constants (screen 288x512, 30 fps, gravity 1 px/frame² up to 10 px/frame, flap
-    velocity -8, pipes 52 px wide moving 4 px/frame with a 100 px gap whose top is uniform in
-    {25..192}). See :mod:`es_bench.envs.flappy.engine` for the frame-by-frame rules.
+    A bird flies through an endless row of pipes. The game is a re-implementation of the PyGame
+    Learning Environment (PLE) ``FlappyBird`` game, the engine the paper used, with PLE's
+    constants (screen 288x512, 30 fps, gravity 1 px/frame² up to 10 px/frame, flap velocity -8,
+    pipes 52 px wide moving 4 px/frame with a 100 px gap whose top is uniform in {25..192}).
+    See :mod:`es_bench.envs.flappy.rules` for the frame-by-frame rules.
 
     ## Action Space
     ``Discrete(2)``: ``0`` = do nothing, ``1`` = flap. Each action is repeated for
@@ -48,7 +50,7 @@ class FlappyBirdEnv(gym.Env[np.ndarray, np.int64]):
     | 7     | pipe after next: gap bottom y        | 125 .. 292       |
 
     With ``normalize_obs=True`` (default) each feature is mapped linearly from its raw range to
-    [-1, 1] (``es_bench.envs.flappy.engine.normalize_features``); values slightly outside
+    [-1, 1] (``es_bench.envs.flappy.features.normalize_features``); values slightly outside
     occur only on the frame of a death. ``normalize_obs=False`` gives the raw pixel units.
 
     ## Rewards
@@ -136,8 +138,6 @@ class FlappyBirdEnv(gym.Env[np.ndarray, np.int64]):
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
         if self._renderer is None:
-            from es_bench.envs.flappy.render import FlappyRenderer
-
             self._renderer = FlappyRenderer(self.render_mode, self.metadata["render_fps"])
         e = self.engine
         return self._renderer.draw(e.y, e.pipe_x, e.pipe_gap_top, e.score)

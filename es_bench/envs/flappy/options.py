@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from es_bench.envs.flappy.engine import REWARD_SCHEMES
+from es_bench.envs.flappy.rules import REWARD_SCHEMES
 from es_bench.errors import bad_value
 
 RENDER_MODES = ("human", "rgb_array")

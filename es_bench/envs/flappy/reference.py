@@ -1,15 +1,17 @@
-"""The optimal return of FlappyBird-v0, computed from the engine, and its reference scores.
+"""The optimal return of FlappyBird-v0, computed from the rules, and its reference scores.
 
-Pipes move at a constant 4 px per frame whatever the bird does, so the number of pipes that
-reach the bird within the episode cap is the same for every seed. A bird that survives every
-step of the cap therefore gets the largest possible return:
+Pipes move at a constant 4 px per frame whatever the bird does, so the pipes that reach the
+bird in each step of the episode are the same for every seed. A bird that survives every step
+of the cap therefore gets the largest possible return: the sum of
+:func:`~es_bench.envs.flappy.rules.step_reward` over the steps, with no death and every pipe
+scored, i.e.
 
 * ``paper`` scheme: ``0.1 * max_episode_steps + pipes``;
 * ``original`` scheme: ``0.1 * frames + pipes`` with ``frames = max_episode_steps * frame_skip``.
 
-:func:`optimal_return` computes ``pipes`` by running the engine with an invincible bird; the
-tests check that the perfect player of :mod:`es_bench.envs.flappy.planner` reaches exactly this
-return in the real env on seeds where surviving is possible.
+:func:`optimal_return` finds the pipes of each step by running the engine with an invincible
+bird; the tests check that the perfect player of :mod:`es_bench.envs.flappy.planner` reaches
+exactly this return in the real env on seeds where surviving is possible.
 """
 
 from __future__ import annotations
@@ -21,25 +23,31 @@ from gymnasium.utils import seeding
 
 from es_bench.envs.flappy import constants as C
 from es_bench.envs.flappy.engine import FlappyEngine
+from es_bench.envs.flappy.rules import step_reward
 from es_bench.envs.flappy.tables import MAX_VECTOR_FRAME_SKIP
-from es_bench.envs.reference import ReferenceScores, add_reference, measured_random
+from es_bench.envs.scores import ReferenceScores, measured_random
 
 FLAPPY_ID = "FlappyBird-v0"
 
 
 @lru_cache(maxsize=32)
-def pipes_within(max_episode_steps: int = C.MAX_EPISODE_STEPS, frame_skip: int = C.FRAME_SKIP) -> int:
-    """Number of pipes a bird that survives ``max_episode_steps`` agent steps passes."""
-    frames = max_episode_steps * frame_skip
+def pipes_per_step(
+    max_episode_steps: int = C.MAX_EPISODE_STEPS, frame_skip: int = C.FRAME_SKIP
+) -> tuple[int, ...]:
+    """Pipes scored in each agent step by a bird that survives ``max_episode_steps`` steps."""
     if frame_skip > MAX_VECTOR_FRAME_SKIP:  # pipes do not depend on the bird: count frame by frame
-        frame_skip, max_episode_steps = 1, frames
+        frames = pipes_per_step(max_episode_steps * frame_skip, 1)
+        return tuple(sum(frames[i:i + frame_skip]) for i in range(0, len(frames), frame_skip))
     engine = FlappyEngine(1, frame_skip=frame_skip)
     engine.invincible = True
     engine.reset([0], [seeding.np_random(0)[0]])
     flap = np.zeros(1, dtype=bool)
-    for _ in range(max_episode_steps):
-        engine.step(flap)
-    return int(engine.score[0])
+    return tuple(int(engine.step(flap)[2][0]) for _ in range(max_episode_steps))
+
+
+def pipes_within(max_episode_steps: int = C.MAX_EPISODE_STEPS, frame_skip: int = C.FRAME_SKIP) -> int:
+    """Number of pipes a bird that survives ``max_episode_steps`` agent steps passes."""
+    return sum(pipes_per_step(max_episode_steps, frame_skip))
 
 
 def optimal_return(
@@ -55,17 +63,18 @@ def optimal_return(
         reward_scheme: ``"paper"`` or ``"original"``.
 
     Returns:
-        The return of a bird that survives every step and so passes every pipe.
+        The return of a bird that survives every step and so passes every pipe, rounded to
+        6 decimals (the float sum of the step rewards).
     """
-    pipes = pipes_within(max_episode_steps, frame_skip)
-    if reward_scheme == "paper":
-        return round(0.1 * max_episode_steps + pipes, 6)
-    return round(0.1 * max_episode_steps * frame_skip + pipes, 6)
+    total = sum(step_reward(reward_scheme, pipes, False, frame_skip)
+                for pipes in pipes_per_step(max_episode_steps, frame_skip))
+    return round(total, 6)
 
 
-def _register() -> None:
+def references() -> tuple[ReferenceScores, ...]:
+    """The reference scores of FlappyBird-v0 (collected by :mod:`es_bench.envs.reference`)."""
     random, random_source = measured_random(FLAPPY_ID)
-    add_reference(ReferenceScores(
+    return (ReferenceScores(
         env_id=FLAPPY_ID,
         random=random,
         random_source=random_source,
@@ -75,7 +84,4 @@ def _register() -> None:
             f"{pipes_within()} pipes in {C.MAX_EPISODE_STEPS * C.FRAME_SKIP} frames "
             "(es_bench.envs.flappy.reference.optimal_return)"
         ),
-    ))
-
-
-_register()
+    ),)

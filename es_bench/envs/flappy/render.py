@@ -1,4 +1,4 @@
-"""Pygame rendering of one bird of a :class:`~es_bench.envs.flappy.engine.FlappyEngine`.
+"""Pygame rendering of one Flappy Bird game state (the scalar env's ``render``).
 
 Shapes only (sky, pipes, ground, bird): no copyrighted sprites.
 """
@@ -24,7 +24,7 @@ class FlappyRenderer:
 
     def __init__(self, render_mode: str, fps: int):
         """Create the renderer; pygame is imported here so headless use needs no display."""
-        import pygame
+        import pygame  # heavy (and prints a banner): imported only when an env renders
 
         self._pg = pygame
         self.render_mode = render_mode

@@ -17,7 +17,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from es_bench.envs.flappy import constants as C
-from es_bench.envs.flappy.engine import FlappyEngine, feature_bounds
+from es_bench.envs.flappy.engine import FlappyEngine
+from es_bench.envs.flappy.features import feature_bounds
 from es_bench.envs.flappy.options import check_max_episode_steps, check_options
 from es_bench.envs.flappy.tables import MAX_VECTOR_FRAME_SKIP
 from es_bench.errors import bad_value

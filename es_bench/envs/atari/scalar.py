@@ -1,0 +1,297 @@
+"""The scalar Breakout envs: :class:`AlePreprocessing`, :class:`ScaledRAM` and the factories.
+
+``make_breakout`` and ``make_breakout_ram`` are the registered entry points of
+``es_bench/Breakout-v0`` and ``es_bench/BreakoutRAM-v0`` (the wrapper stack is described in
+:mod:`es_bench.envs.atari`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from es_bench.envs.atari.resize import resize_area
+from es_bench.envs.atari.settings import (
+    BREAKOUT_ID,
+    BREAKOUT_RAM_ID,
+    FRAME_SKIP,
+    GAME,
+    NOOP_MAX,
+    REPEAT_ACTION_PROBABILITY,
+    SCREEN_SIZE,
+    STACK_SIZE,
+    check_common,
+    check_int,
+    import_ale_py,
+)
+
+
+class AlePreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Frame skip, max-pooling, resize, FIRE/no-op reset and raw score on an ALE ``AtariEnv``.
+
+    It reproduces ALE's ``AtariVectorEnv`` preprocessing step for step, so that the scalar and
+    the vector env are the same MDP:
+
+    - step: the action is repeated for ``frame_skip`` emulator frames and the rewards summed;
+      the loop stops at game over. The observation is the pixel-wise max of the last two frames
+      (removes Atari flicker) resized to ``screen_size`` x ``screen_size`` by
+      :func:`resize_area`, or, for a RAM env, the RAM after the last frame.
+    - reset: when a seed is given, the ALE itself is seeded with it (``seed mod 2**31``, as
+      sub-env 0 of ``AtariVectorEnv`` seeded with ``seed``), so sticky actions repeat exactly;
+      then FIRE is pressed for one frame (launches the ball) and ``k - 1`` NOOP frames follow,
+      ``k`` uniform in ``{0, ..., noop_max - 1}`` from the env's ``np_random``.
+    - info: ``raw_reward`` (this step's unclipped game reward) and ``raw_score`` (the unclipped
+      game score of the episode so far), plus ALE's ``lives``, ``episode_frame_number`` and
+      ``frame_number``.
+
+    Episodes end only at game over (no life-loss termination).
+
+    Args:
+        env: An ``ale_py.env.AtariEnv`` with ``frameskip=1`` and ``obs_type`` ``"grayscale"``
+            or ``"ram"``.
+        frame_skip: Emulator frames per agent step.
+        noop_max: Bound of the random no-op start (0 disables it).
+        fire_reset: Press FIRE once after each reset (if the game has a FIRE action).
+        screen_size: Side of the square output image (pixel envs only).
+
+    Raises:
+        ValueError: If the wrapped env skips frames itself (that would skip frames twice) or
+            its observation is neither a grayscale screen nor the RAM.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        frame_skip: int = FRAME_SKIP,
+        noop_max: int = NOOP_MAX,
+        fire_reset: bool = True,
+        screen_size: int = SCREEN_SIZE,
+    ):
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            frame_skip=frame_skip,
+            noop_max=noop_max,
+            fire_reset=fire_reset,
+            screen_size=screen_size,
+        )
+        gym.Wrapper.__init__(self, env)
+        if getattr(env.unwrapped, "_frameskip", None) != 1:
+            raise ValueError(
+                "AlePreprocessing needs an AtariEnv created with frameskip=1; got frameskip="
+                f"{getattr(env.unwrapped, '_frameskip', None)!r} (frames would be skipped twice)"
+            )
+        shape = env.observation_space.shape
+        if shape is None or len(shape) not in (1, 2):
+            raise ValueError(
+                f"AlePreprocessing needs obs_type 'grayscale' or 'ram'; got observation shape {shape}"
+            )
+        check_int("frame_skip", frame_skip, 1)
+        check_int("noop_max", noop_max, 0)
+        check_int("screen_size", screen_size, 1)
+        self.frame_skip = frame_skip
+        self.noop_max = noop_max
+        self._ram = len(shape) == 1
+        self._fire = bool(fire_reset) and "FIRE" in env.unwrapped.get_action_meanings()
+        action = import_ale_py().Action
+        self._fire_action, self._noop_action = action.FIRE, action.NOOP
+        self._size = (screen_size, screen_size)
+        self._frames = [np.zeros(shape, np.uint8), np.zeros(shape, np.uint8)]
+        self._score = 0.0
+        if not self._ram:
+            self.observation_space = spaces.Box(0, 255, self._size, dtype=np.uint8)
+
+    @property
+    def ale(self) -> Any:
+        """The underlying ``ale_py.ALEInterface``."""
+        return self.env.unwrapped.ale
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the game, press FIRE, take the random no-op frames; see the class docstring."""
+        base = self.env.unwrapped
+        ale = self.ale
+        seeds = None
+        if seed is not None:
+            # Seed NumPy as AtariEnv.reset(seed) does, but the ALE with the seed itself, as
+            # AtariVectorEnv does, and load the ROM once (a ROM load takes ~0.1 s).
+            np_seed, _ = base.seed_game(seed)
+            seeds = (np_seed, int(seed) % 2**31)
+            ale.setInt("random_seed", seeds[1])
+            base.load_game()
+        _, info = self.env.reset(options=options)
+        k = int(base.np_random.integers(self.noop_max)) if self.noop_max else 0
+        if self._fire:
+            ale.act(self._fire_action)
+        for _ in range(k - int(self._fire)):
+            ale.act(self._noop_action)
+            if ale.game_over():
+                ale.reset_game()
+        self._score = 0.0
+        if seeds is not None:
+            info["seeds"] = seeds
+        info.update(
+            lives=ale.lives(),
+            episode_frame_number=ale.getEpisodeFrameNumber(),
+            frame_number=ale.getFrameNumber(),
+            raw_score=0.0,
+        )
+        if self._ram:
+            return ale.getRAM(), info
+        self._frames[0] = ale.getScreenGrayscale()
+        self._frames[1] = np.zeros_like(self._frames[0])
+        return self._observe(), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Repeat ``action`` for ``frame_skip`` frames; see the class docstring."""
+        total = 0.0
+        terminated = truncated = False
+        obs: np.ndarray = self._frames[0]
+        info: dict[str, Any] = {}
+        for t in range(self.frame_skip):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            total += float(reward)
+            if terminated or truncated:
+                break
+            if t == self.frame_skip - 2:
+                self._frames[1] = obs
+            elif t == self.frame_skip - 1:
+                self._frames[0] = obs
+        self._score += total
+        info = dict(info, raw_reward=total, raw_score=self._score)
+        return (obs if self._ram else self._observe()), total, terminated, truncated, info
+
+    def _observe(self) -> np.ndarray:
+        # In place, like ALE: after an early game over the stale pooled frame is reused.
+        np.maximum(self._frames[0], self._frames[1], out=self._frames[0])
+        return resize_area(self._frames[0], self._size)
+
+
+class ScaledRAM(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Scale the 128-byte Atari RAM to ``Box(0, 1, (128,), float32)`` (each byte / 255)."""
+
+    def __init__(self, env: gym.Env):
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        shape = env.observation_space.shape
+        if shape is None or len(shape) != 1:
+            raise ValueError(f"ScaledRAM needs a 1-D RAM observation; got shape {shape}")
+        self.observation_space = spaces.Box(0.0, 1.0, shape, dtype=np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        """Return the RAM bytes divided by 255 as float32 (255 maps to exactly 1.0)."""
+        return np.asarray(observation, dtype=np.float32) / np.float32(255.0)
+
+
+def _make(
+    obs_type: str,
+    env_id: str,
+    render_mode: str | None,
+    repeat_action_probability: float,
+    full_action_space: bool,
+    noop_max: int,
+    clip_rewards: bool,
+) -> gym.Env:
+    check_common(repeat_action_probability, full_action_space, noop_max, clip_rewards)
+    import_ale_py(env_id)
+    from ale_py.env import AtariEnv  # optional dependency, imported when an env is built
+
+    env: gym.Env = AtariEnv(
+        GAME,
+        obs_type=obs_type,  # type: ignore[arg-type]
+        frameskip=1,
+        repeat_action_probability=float(repeat_action_probability),
+        full_action_space=bool(full_action_space),
+        render_mode=render_mode,  # type: ignore[arg-type]
+    )
+    env = AlePreprocessing(env, frame_skip=FRAME_SKIP, noop_max=noop_max, fire_reset=True)
+    if obs_type == "ram":
+        env = ScaledRAM(env)
+    else:
+        env = gym.wrappers.FrameStackObservation(env, STACK_SIZE, padding_type="zero")
+    if clip_rewards:
+        env = gym.wrappers.ClipReward(env, -1.0, 1.0)
+    return env
+
+
+def make_breakout(
+    render_mode: str | None = None,
+    repeat_action_probability: float = REPEAT_ACTION_PROBABILITY,
+    full_action_space: bool = False,
+    noop_max: int = NOOP_MAX,
+    clip_rewards: bool = False,
+) -> gym.Env:
+    """Build ``es_bench/Breakout-v0`` (the module docstring lists the wrapper stack).
+
+    Observation ``Box(0, 255, (4, 84, 84), uint8)``, channel-first (SB3's ``CnnPolicy``
+    accepts it as is); action ``Discrete(4)`` (NOOP, FIRE, RIGHT, LEFT).
+
+    Args:
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (passed to ALE).
+        repeat_action_probability: Sticky actions: the probability that the emulator repeats the
+            previous frame's action instead of the new one, each frame. Default 0.25 (ALE v5,
+            Machado et al. 2018): without it Breakout is deterministic given the no-op start, and
+            ES's deterministic policies can memorise open-loop action sequences.
+        full_action_space: Use ALE's 18 actions instead of Breakout's 4.
+        noop_max: Random no-op start bound (0 disables it: then reset is deterministic).
+        clip_rewards: Clip each step's reward to [-1, 1] (for algorithms that train on clipped
+            rewards, like DQN); ``info["raw_score"]`` stays the unclipped game score.
+
+    Returns:
+        The wrapped env (``gym.make`` adds the 27,000-step ``TimeLimit``).
+
+    Raises:
+        ConfigError: If an argument is out of range.
+        MissingDependencyError: If ``ale_py`` is not installed.
+    """
+    return _make(
+        "grayscale",
+        BREAKOUT_ID,
+        render_mode,
+        repeat_action_probability,
+        full_action_space,
+        noop_max,
+        clip_rewards,
+    )
+
+
+def make_breakout_ram(
+    render_mode: str | None = None,
+    repeat_action_probability: float = REPEAT_ACTION_PROBABILITY,
+    full_action_space: bool = False,
+    noop_max: int = NOOP_MAX,
+    clip_rewards: bool = False,
+) -> gym.Env:
+    """Build ``es_bench/BreakoutRAM-v0``: :func:`make_breakout`'s game rules, RAM observation.
+
+    Observation ``Box(0, 1, (128,), float32)``: the console RAM after the last of the 4 frames,
+    each byte divided by 255. Same arguments, frame skip, resets and episodes as
+    :func:`make_breakout`.
+
+    Args:
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (passed to ALE).
+        repeat_action_probability: Sticky-action probability (default 0.25, see
+            :func:`make_breakout`).
+        full_action_space: Use ALE's 18 actions instead of Breakout's 4.
+        noop_max: Random no-op start bound (0 disables it).
+        clip_rewards: Clip each step's reward to [-1, 1]; ``info["raw_score"]`` is unclipped.
+
+    Returns:
+        The wrapped env (``gym.make`` adds the 27,000-step ``TimeLimit``).
+
+    Raises:
+        ConfigError: If an argument is out of range.
+        MissingDependencyError: If ``ale_py`` is not installed.
+    """
+    return _make(
+        "ram",
+        BREAKOUT_RAM_ID,
+        render_mode,
+        repeat_action_probability,
+        full_action_space,
+        noop_max,
+        clip_rewards,
+    )

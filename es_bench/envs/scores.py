@@ -1,0 +1,64 @@
+"""The record of an env's reference scores, and the measured random-policy returns.
+
+A leaf module: the env modules (:mod:`es_bench.envs.flappy.reference`,
+:mod:`es_bench.envs.atari.reference`, :mod:`es_bench.envs.mujoco`) build their
+:class:`ReferenceScores` with it, and :mod:`es_bench.envs.reference` collects them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from importlib import resources
+
+# Measured random-policy returns, inside es_bench/envs; scripts/measure_random_scores.py writes it.
+RANDOM_SCORES_FILE = ("data", "random_scores.json")
+
+
+@dataclass(frozen=True)
+class ReferenceScores:
+    """Reference returns of one environment.
+
+    Attributes:
+        env_id: The registered Gymnasium id.
+        random: Mean return of a uniformly random policy.
+        random_source: Where ``random`` comes from (script, episodes).
+        optimal: The optimal (or reference "max") return.
+        optimal_source: Where ``optimal`` comes from.
+    """
+
+    env_id: str
+    random: float
+    random_source: str
+    optimal: float
+    optimal_source: str
+
+
+def canonical_id(env_id: str) -> str:
+    """``env_id`` without Gymnasium's ``"es_bench:"`` module prefix."""
+    return env_id.removeprefix("es_bench:")
+
+
+def measured_random(env_id: str) -> tuple[float, str]:
+    """Return the measured random-policy return of ``env_id`` and its source line.
+
+    Reads ``es_bench/envs/data/random_scores.json``, which ``scripts/measure_random_scores.py``
+    writes (mean over its episodes, with the episode count, seed and es_bench version).
+
+    Args:
+        env_id: A registered id such as ``"es_bench/Hopper-v0"``.
+
+    Returns:
+        ``(mean, source)``; ``(nan, "not measured yet: ...")`` if the file has no entry.
+    """
+    try:
+        folder, name = RANDOM_SCORES_FILE
+        text = (resources.files("es_bench.envs") / folder / name).read_text()
+        entry = json.loads(text)["envs"][canonical_id(env_id)]
+    except (FileNotFoundError, KeyError, json.JSONDecodeError):
+        return math.nan, "not measured yet: run scripts/measure_random_scores.py"
+    return float(entry["mean"]), (
+        f"uniform random policy, mean of {entry['episodes']} episodes (seed {entry['seed']}), "
+        f"scripts/measure_random_scores.py (es_bench {entry['es_bench_version']})"
+    )
