@@ -70,15 +70,15 @@ def test_terminal_report_and_leaderboard_show_the_same_numbers(tiny_run, tmp_pat
     terminal = summary_table(out)
     report = write_report(out).read_text()
     (page, *_) = write_leaderboards([out], tmp_path / "boards")
-    board_rows = [line.split(" | ") for line in page.read_text().splitlines() if line.startswith("| 1 ")]
-    board_rows += [line.split(" | ") for line in page.read_text().splitlines() if line[:4] in {"| 2 ", "| 3 "}]
+    lines = page.read_text().splitlines()
+    board_rows = [line.split(" | ") for line in lines if line[:4] in {"| 1 ", "| 2 ", "| 3 "}]
     assert len(board_rows) == 3
     for cells in board_rows:
         label, final, seconds, steps = cells[1], cells[5], cells[6], cells[7]
         row = next(line for line in terminal.splitlines() if line.startswith(label + " "))
         assert final in row and seconds in row and steps in row, (row, cells)
         assert final in report
-    assert "IQM" in terminal.splitlines()[-1]  # the footer defines the statistics
+    assert "IQM = interquartile mean" in terminal.split("time to 25% [s]")[-1]  # defined in the footer
 
 
 def test_report_command(tiny_run, capsys):
@@ -105,7 +105,6 @@ def test_changed_protocol_needs_fresh(tiny_run, tmp_path, capsys):
 
 
 def test_es_pretraining_is_charged(tmp_path):
-    pytest.importorskip("es_bench.algos.es_algo")
     path = write(tmp_path, ES_BASE)
     out = tmp_path / "run"
     assert main(["run", str(path), "--out", str(out), "--quiet", "--no-report"]) == 0

@@ -9,7 +9,7 @@ from support.synthetic_store import build
 
 from es_bench.protocols.results.leaderboard import SOURCES_FILENAME, env_slug, write_leaderboards
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 
 @pytest.fixture(scope="module")
@@ -83,12 +83,9 @@ def test_regenerating_gives_identical_files(boards, tmp_path):
 def test_shipped_leaderboards_regenerate(tmp_path):
     """The committed leaderboards/*.md are exactly what the committed stores produce."""
     sources = REPO / "leaderboards" / SOURCES_FILENAME
-    if not sources.exists():
-        pytest.skip("no shipped leaderboards yet (leaderboards/sources.txt missing)")
     dirs = [REPO / line for line in sources.read_text().splitlines() if line.strip()]
     missing = [d for d in dirs if not (d / "store.sqlite").exists()]
-    if missing:
-        pytest.skip(f"shipped stores not present: {missing}")
+    assert dirs and not missing, f"leaderboards/{SOURCES_FILENAME} names stores not committed: {missing}"
     out = tmp_path / "leaderboards"
     for page in write_leaderboards(dirs, out):
         if page.suffix == ".md":

@@ -21,7 +21,9 @@ FRACTION = 0.25
 def _run(entry: str, grid_index: int, seed: int, reached: bool, seconds: float, final: float) -> RunData:
     run_id = f"{entry}-{grid_index}-{seed}"
     record = RunRecord(run_id, run_id, entry, "PPO", seed, grid_index, {"lr": grid_index}, None, {})
-    metrics = FinalMetrics(run_id, final, 0.0, 1000, 100.0, 100.0, 100.0, 0, 0.0, final, final, 3, "timesteps")
+    metrics = FinalMetrics(
+        run_id, final, 0.0, 1000, 100.0, 100.0, 100.0, 0, 0.0, final, final, 3, "timesteps"
+    )
     steps = int(seconds * 10)
     threshold = ThresholdRecord(
         run_id, FRACTION, 1.0, reached, seconds, steps, seconds, 0 if reached else None

@@ -190,7 +190,6 @@ def test_bad_protocol(tmp_path, capsys, case, text, expected):
 
 @pytest.mark.parametrize(("case", "text", "expected"), ES_BAD, ids=[b[0] for b in ES_BAD])
 def test_bad_es_protocol(tmp_path, capsys, case, text, expected):
-    pytest.importorskip("es_bench.algos.es_algo")
     _check_line(tmp_path, capsys, text, expected)
 
 
