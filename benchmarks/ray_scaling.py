@@ -13,10 +13,9 @@ Usage::
     python benchmarks/ray_scaling.py [--population 64] [--generations 5] [--repeats 5]
     python benchmarks/ray_scaling.py --address auto   # on a running cluster (ray start ...)
 
-Ray runs with the default ``param_sync="broadcast"`` and with ``"replicas"`` ("replicas" in the
-table). Bytes per generation are the pickled payloads the Ray driver ships and receives (see
-``RayBackend.comm``); the one-off optimiser-state broadcast is reported separately, and so is
-``obs_stats="per_slice"`` (bytes only: its statistics differ from the others in the last bits).
+The Ray backend keeps optimiser replicas on its actors (seeds and fitness travel, parameters do
+not). Bytes per generation are the pickled payloads the Ray driver ships and receives (see
+``RayBackend.comm``); the one-off strategy-state broadcast is reported separately.
 """
 
 from __future__ import annotations
@@ -65,23 +64,17 @@ def _comm_row(label: str, model: ESAlgo) -> None:
     print(
         f"| {label} | {per['to_workers']:,.0f} | {per['from_workers']:,.0f} | {per['total']:,.0f} | "
         f"{comm.sync_bytes:,} | {model.es.num_params * np.dtype(np.float32).itemsize:,} | "
-        f"{comm.theta_fetches} | {comm.reruns} |"
+        f"{comm.syncs} | {comm.reruns} |"
     )
 
 
-def _make(args: argparse.Namespace, backend: str, workers: int, options: dict[str, str]) -> ESAlgo:
+def _make(args: argparse.Namespace, backend: str, workers: int, options: dict[str, Any]) -> ESAlgo:
     """A model with its backend started and ``--warmup`` generations run."""
-    from es_bench.algos.ray_backend import set_ray_backend_defaults
-
-    set_ray_backend_defaults(**options)
-    try:
-        model = ESAlgo(
-            "MlpPolicy", args.env, population_size=args.population, seed=args.seed,
-            backend=backend, n_workers=workers,
-        )
-        model.learn(0)  # builds the backend (reads the Ray options); reset_num_timesteps=False from here
-    finally:
-        set_ray_backend_defaults()
+    model = ESAlgo(
+        "MlpPolicy", args.env, population_size=args.population, seed=args.seed,
+        backend=backend, n_workers=workers, backend_kwargs=options,
+    )
+    model.learn(0)  # builds the backend; reset_num_timesteps=False from here
     run_generations(model, args.warmup)  # starts the workers, builds their lanes
     return model
 
@@ -101,15 +94,13 @@ def main() -> None:
 
     import ray
 
-    # (label, backend, workers, RayBackend options); every configuration plays the same run.
+    # (label, backend, workers, backend_kwargs); every configuration plays the same run.
     configs = [(f"processes x{w}", "processes", w, {}) for w in args.workers]
     configs += [(f"ray x{w}", "ray", w, {}) for w in args.workers]
-    configs += [(f"ray x{w}, replicas", "ray", w, {"param_sync": "replicas"}) for w in args.workers]
-    extra = [(f"ray x{w}, obs_stats=per_slice", "ray", w, {"obs_stats": "per_slice"}) for w in args.workers]
     if args.address is None:
         # Logical CPUs: one per actor of every Ray configuration (they are all alive, but only one
         # configuration runs at a time).
-        cpus = sum(w for _, backend, w, _ in configs + extra if backend == "ray")
+        cpus = sum(w for _, backend, w, _ in configs if backend == "ray")
         ray.init(address="local", num_cpus=cpus, include_dashboard=False, logging_level="warning")
     else:
         ray.init(address=args.address, logging_level="warning")
@@ -143,13 +134,10 @@ def main() -> None:
                 f"{statistics.median(ms[label]):.1f} | {med / base:.2f}x |"
             )
         print()
-        for label, backend, workers, options in extra:  # bytes only (results differ in the last bits)
-            models[label] = _make(args, backend, workers, options)
-            run_generations(models[label], args.generations)
         print("| Ray configuration | bytes to workers / gen | bytes from workers / gen | total / gen | "
-              "one-off state broadcast | parameter vector (float32) | parameter fetches | re-runs |")
+              "one-off state broadcast | parameter vector (float32) | full-state syncs | re-runs |")
         print("|---|---:|---:|---:|---:|---:|---:|---:|")
-        for label, backend, *_ in configs + extra:
+        for label, backend, *_ in configs:
             if backend == "ray":
                 _comm_row(label, models[label])
     finally:

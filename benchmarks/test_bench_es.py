@@ -20,7 +20,7 @@ import pytest
 import es_bench  # noqa: F401
 from es_bench.algos import ESAlgo, OpenAIES
 from es_bench.algos.batched import make_forward, spec_from_policy
-from es_bench.algos.evaluation import EvalTask
+from es_bench.algos.rollouts import EvalTask
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,7 @@ def test_flappy_population_evaluation(benchmark, flappy_model):
     es = flappy_model.es
     params = es.candidates(es.ask())
     task = EvalTask(np.array([3]), np.zeros(8), np.ones(8))
-    result = benchmark(backend.evaluator.evaluate, params, task)
+    result = benchmark(backend.rollouts.evaluate, params, task)
     benchmark.extra_info["env_steps"] = result.env_steps
     backend.close()
 

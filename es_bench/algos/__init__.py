@@ -1,7 +1,10 @@
-"""ES algorithms: the NumPy ES core, ES policies, batched population evaluation and ``ESAlgo``.
+"""ES algorithms: the NumPy ES core, ES policies, the population's rollouts, backends and ``ESAlgo``.
 
-``ESAlgo`` is a Stable-Baselines3 algorithm; :class:`OpenAIES` is the Gym-free ask/tell core it
-is built on; ``transfer`` copies ES weights into SB3 DQN/PPO models.
+``ESAlgo`` is a Stable-Baselines3 algorithm (its generation loop is
+:class:`PopulationAlgorithm`'s); :class:`OpenAIES` is the Gym-free ask/tell core it is built on,
+one :class:`AskTellStrategy` among possible others; the backends (``serial``, ``processes``,
+``ray``) evaluate the candidates and keep the strategy's worker replicas in step; ``transfer``
+copies ES weights into SB3 DQN/PPO models.
 
 Names are imported lazily, so ES worker processes (which need only the core, the lanes and the
 NumPy forward) start without importing PyTorch or Stable-Baselines3.
@@ -17,10 +20,12 @@ _EXPORTS = {
     "ESPolicy": "es_bench.algos.policies",
     "MlpPolicy": "es_bench.algos.policies",
     "CnnPolicy": "es_bench.algos.policies",
+    "PopulationAlgorithm": "es_bench.algos.population_algorithm",
     "OpenAIES": "es_bench.algos.es_core",
-    "Ask": "es_bench.algos.es_core",
-    "TellStats": "es_bench.algos.es_core",
-    "centered_ranks": "es_bench.algos.es_core",
+    "AskTellStrategy": "es_bench.algos.strategy",
+    "Ask": "es_bench.algos.strategy",
+    "TellStats": "es_bench.algos.strategy",
+    "centered_ranks": "es_bench.algos.fitness",
     "Backend": "es_bench.algos.backends",
     "SerialBackend": "es_bench.algos.backends",
     "ProcessBackend": "es_bench.algos.backends",

@@ -1,82 +1,30 @@
 """``ESAlgo``: OpenAI-ES as a Stable-Baselines3 algorithm.
 
-Each generation (one ``learn`` iteration):
-
-1. the ES core draws the noise seeds (:meth:`OpenAIES.ask`) and ``E`` episode seeds;
-2. the backend evaluates the ``P`` candidates x ``E`` episodes in lockstep with one batched
-   forward pass per step (:mod:`es_bench.algos.evaluation`);
-3. the core updates the parameters from the mean returns (:meth:`OpenAIES.tell`), the policy
-   receives the new parameters and the observation statistics absorb the observations the
-   candidates saw (Salimans et al. 2017);
-4. ``num_timesteps`` grows by the exact number of env steps of those episodes, the callbacks'
-   ``on_step`` runs once (returning ``False`` stops training) and logs are written every
-   ``log_interval`` generations.
-
-Everything that determines the future (parameters, Adam moments, both random generators,
-observation statistics, counters) is saved by :meth:`save`, so a model saved between
-generations and loaded again continues exactly as if it had never stopped.
+``ESAlgo`` is to :class:`~es_bench.algos.population_algorithm.PopulationAlgorithm` what SB3's
+``PPO`` is to ``OnPolicyAlgorithm``: it holds the OpenAI-ES hyperparameters and builds the
+:class:`~es_bench.algos.es_core.OpenAIES` strategy; the generation loop (backend, rollouts,
+update of master and replicas, callbacks, logs, save/load) is the base class's.
 """
 
 from __future__ import annotations
 
-import io
-import pathlib
-import sys
-import time
-from typing import Any, ClassVar, TypeVar
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch as th
-from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import (
-    BaseCallback,
-    CallbackList,
-    ConvertCallback,
-    ProgressBarCallback,
-)
-from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.preprocessing import is_image_space
-from stable_baselines3.common.running_mean_std import RunningMeanStd
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import safe_mean
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from es_bench.algos.backends import (
-    Backend,
-    SerialBackend,
-    WorkerSetup,
-    available_cores,
-    backend_class,
-    backend_names,
-    build_evaluator,
-)
-from es_bench.algos.batched import make_forward, spec_from_policy
 from es_bench.algos.es_core import OpenAIES
-from es_bench.algos.evaluation import EvalSettings, EvalTask, PopulationResult, VecEnvEvaluator
-from es_bench.algos.lanes import VECTORIZATION_MODES, EnvRecipe, recipe_for
-from es_bench.algos.policies import CnnPolicy, ESPolicy, MlpPolicy, check_spaces
-from es_bench.errors import ConfigError, bad_value
-
-SelfESAlgo = TypeVar("SelfESAlgo", bound="ESAlgo")
-
-_SEED_BOUND = 2**31 - 1
+from es_bench.algos.policies import ESPolicy
+from es_bench.algos.population_algorithm import ESProgressBarCallback, PopulationAlgorithm
 
 
-class ESProgressBarCallback(ProgressBarCallback):
-    """SB3's progress bar, advanced by the env steps of each generation (not ``num_envs``)."""
-
-    def _on_training_start(self) -> None:
-        super()._on_training_start()
-        self._last = self.model.num_timesteps
-
-    def _on_step(self) -> bool:
-        self.pbar.update(self.model.num_timesteps - self._last)
-        self._last = self.model.num_timesteps
-        return True
-
-
-class ESAlgo(BaseAlgorithm):
+class ESAlgo(PopulationAlgorithm):
     """OpenAI Evolution Strategies with an SB3 interface (``learn``, ``predict``, ``save``/``load``).
+
+    The strategy is :class:`~es_bench.algos.es_core.OpenAIES`; the SB3 side (learning loop,
+    backends, observation normalization, saving) is
+    :class:`~es_bench.algos.population_algorithm.PopulationAlgorithm`.
 
     Args:
         policy: ``"MlpPolicy"``, ``"CnnPolicy"`` or an :class:`ESPolicy` subclass.
@@ -97,9 +45,18 @@ class ESAlgo(BaseAlgorithm):
             Box observations).
         clip_obs: Clip bound of normalized observations (VecNormalize's ``clip_obs``).
         max_episode_steps: Cap on training episode length (``None``: the env spec's limit).
-        backend: ``"serial"``, ``"processes"`` or ``"auto"`` (processes for envs stepped in
-            Python when several cores are available; serial for native vector envs and VecEnvs).
-        n_workers: Worker processes for the processes backend (``None``: all cores).
+        backend: ``"serial"``, ``"processes"``, ``"ray"`` or ``"auto"`` (processes for envs
+            stepped in Python when several cores are available; serial for native vector envs
+            and VecEnvs). All give the same results for the same seed.
+        n_workers: Workers of the processes or Ray backend (``None``: all cores / the Ray
+            cluster's CPUs).
+        backend_kwargs: Options of the backend, checked at construction (an unknown name is a
+            ``ConfigError`` listing the valid ones) and saved with the model like ``backend``
+            (``ESAlgo.load(path, backend_kwargs={...})`` replaces them): ``start_method`` for
+            ``"processes"`` (and ``"auto"``); ``address``, ``num_cpus_per_worker``,
+            ``max_restarts``, ``max_slice_failures``, ``recovery_timeout_s``,
+            ``startup_timeout_s``, ``scheduling_strategy`` for ``"ray"`` (see
+            :class:`~es_bench.algos.ray_backend.RayBackend`).
         vectorization_mode: ``"auto"``, ``"vector_entry_point"``, ``"sync"`` or ``"async"``.
         batched_forward: ``"auto"``, ``"numpy"`` or ``"torch"``.
         stats_window_size: Episodes averaged for ``rollout/ep_rew_mean``.
@@ -111,11 +68,7 @@ class ESAlgo(BaseAlgorithm):
         _init_setup_model: Build the model now (``False`` is used by :meth:`load`).
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
-        "MlpPolicy": MlpPolicy,
-        "CnnPolicy": CnnPolicy,
-    }
-    policy: ESPolicy
+    es: OpenAIES
 
     def __init__(
         self,
@@ -137,6 +90,7 @@ class ESAlgo(BaseAlgorithm):
         max_episode_steps: int | None = None,
         backend: str = "auto",
         n_workers: int | None = None,
+        backend_kwargs: dict[str, Any] | None = None,
         vectorization_mode: str = "auto",
         batched_forward: str = "auto",
         stats_window_size: int = 100,
@@ -147,31 +101,28 @@ class ESAlgo(BaseAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        if isinstance(policy, str):
-            if policy not in self.policy_aliases:
-                raise bad_value("policy", policy, f"use one of {sorted(self.policy_aliases)}")
-            policy = self.policy_aliases[policy]
-        if vectorization_mode not in VECTORIZATION_MODES:
-            raise bad_value("vectorization_mode", vectorization_mode, f"use one of {VECTORIZATION_MODES}")
-        if backend != "auto" and backend not in backend_names():
-            raise bad_value("backend", backend, f"use 'auto' or one of {', '.join(backend_names())}")
-        self.vectorization_mode = vectorization_mode
-        self._env_recipe: EnvRecipe | None = recipe_for(env, vectorization_mode) if env is not None else None
         super().__init__(
-            policy=policy,
-            env=env,
-            learning_rate=learning_rate,
-            policy_kwargs=policy_kwargs,
+            policy,
+            env,
+            learning_rate,
+            population_size=population_size,
+            episodes_per_candidate=episodes_per_candidate,
+            normalize_observations=normalize_observations,
+            clip_obs=clip_obs,
+            max_episode_steps=max_episode_steps,
+            backend=backend,
+            n_workers=n_workers,
+            backend_kwargs=backend_kwargs,
+            vectorization_mode=vectorization_mode,
+            batched_forward=batched_forward,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
             verbose=verbose,
-            device=device,
-            support_multi_env=True,
             seed=seed,
+            device=device,
         )
-        self.population_size = population_size
         self.sigma = sigma
-        self.episodes_per_candidate = episodes_per_candidate
         self.antithetic = antithetic
         self.fitness_shaping = fitness_shaping
         self.optimizer = optimizer
@@ -179,392 +130,26 @@ class ESAlgo(BaseAlgorithm):
         self.beta1 = beta1
         self.beta2 = beta2
         self.weight_decay = weight_decay
-        self.normalize_observations = normalize_observations
-        self.clip_obs = clip_obs
-        self.obs_norm_epsilon = 1e-8
-        self.max_episode_steps = max_episode_steps
-        self.backend = backend
-        self.n_workers = n_workers
-        self.batched_forward = batched_forward
-        self.es: OpenAIES | None = None
-        self.obs_rms: RunningMeanStd | None = None
-        self._episode_rng: np.random.Generator | None = None
-        self._backend: Backend | None = None
-        self._backend_fp: int | None = None
         if _init_setup_model:
             self._setup_model()
 
-    # ------------------------------------------------------------------ setup
-    def _validate(self) -> None:
-        check_spaces(self.observation_space, self.action_space)
-        e = self.episodes_per_candidate
-        if not isinstance(e, (int, np.integer)) or isinstance(e, bool) or e < 1:
-            raise bad_value("episodes_per_candidate", e, "use an integer >= 1")
-        m = self.max_episode_steps
-        if m is not None and (not isinstance(m, (int, np.integer)) or m < 1):
-            raise bad_value("max_episode_steps", m, "use an integer >= 1 or None")
-        if not (isinstance(self.clip_obs, (int, float)) and self.clip_obs > 0):
-            raise bad_value("clip_obs", self.clip_obs, "use a number > 0")
-        if self.batched_forward not in ("auto", "numpy", "torch"):
-            raise bad_value("batched_forward", self.batched_forward, "use 'auto', 'numpy' or 'torch'")
-        if self.n_workers is not None and (not isinstance(self.n_workers, int) or self.n_workers < 1):
-            raise bad_value("n_workers", self.n_workers, "use an integer >= 1 or None (all cores)")
-        if not callable(self.learning_rate):
-            lr = self.learning_rate
-            if not isinstance(lr, (int, float)) or isinstance(lr, bool) or not np.isfinite(lr) or lr < 0:
-                raise bad_value("learning_rate", lr, "use a finite number >= 0 or a schedule")
-
-    def _setup_model(self) -> None:
-        """Build the policy, the ES core (unless loaded) and the observation statistics."""
-        self._validate()
-        self._setup_lr_schedule()
-        self.set_random_seed(self.seed)
-        self.policy = self.policy_class(  # type: ignore[assignment]
-            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
-        )
-        self.policy = self.policy.to(self.device)
-        self.policy.set_training_mode(False)
-        self._forward_spec = spec_from_policy(self.policy)
-        if self.normalize_observations is None:
-            self.normalize_observations = not is_image_space(self.observation_space, check_channels=False)
-        if self.normalize_observations and self.obs_rms is None:
-            self.obs_rms = RunningMeanStd(shape=self.observation_space.shape)
-        if self.es is None:
-            seed = self.seed
-            if seed is None:
-                seed = int(np.random.SeedSequence().entropy % _SEED_BOUND)
-            core_ss, episode_ss = np.random.SeedSequence(seed).spawn(2)
-            lr0 = float(self.lr_schedule(1.0))
-            self.es = OpenAIES(
-                self.policy.get_flat_params(),
-                sigma=self.sigma,
-                learning_rate=lr0,
-                population_size=self.population_size,
-                antithetic=self.antithetic,
-                fitness_shaping=self.fitness_shaping,
-                optimizer=self.optimizer,
-                momentum=self.momentum,
-                beta1=self.beta1,
-                beta2=self.beta2,
-                weight_decay=self.weight_decay,
-                maximize=True,
-                seed=int(core_ss.generate_state(1, np.uint64)[0] >> np.uint64(1)),
-            )
-            self._episode_rng = np.random.Generator(np.random.PCG64(episode_ss))
-
-    def _excluded_save_params(self) -> list[str]:
-        return [
-            *super()._excluded_save_params(),
-            "_backend",
-            "_backend_fp",
-            "_env_recipe",
-            "_forward_spec",
-        ]
-
-    # ------------------------------------------------------------------ parameters
-    def get_flat_params(self) -> np.ndarray:
-        """Return the policy parameters as one float32 vector (``parameters_to_vector`` order)."""
-        return self.policy.get_flat_params()
-
-    def set_flat_params(self, vec: np.ndarray) -> None:
-        """Set the policy (and ES mean) from a flat vector in :meth:`get_flat_params` order."""
-        self.policy.set_flat_params(vec)
-        self.es.set_theta(self.policy.get_flat_params())
-
-    def set_parameters(
-        self,
-        load_path_or_dict: str | dict[str, Any],
-        exact_match: bool = True,
-        device: th.device | str = "auto",
-    ) -> None:
-        """Load policy parameters (SB3 semantics) and make them the ES mean."""
-        super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
-        if self.es is not None:
-            self.es.set_theta(self.policy.get_flat_params())
-
-    def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
-        """``clip((obs - mean) / sqrt(var + eps), -clip_obs, clip_obs)`` as float32, like VecNormalize.
-
-        The same numbers as ``VecNormalize.normalize_obs`` with these statistics, ``epsilon`` and
-        ``clip_obs`` (float64 arithmetic, float32 result), and as the training forward pass.
-        Returns ``obs`` unchanged when observation normalization is off.
-        """
-        if not self.normalize_observations or self.obs_rms is None:
-            return obs
-        rms = self.obs_rms
-        return np.clip(
-            (obs - rms.mean) / np.sqrt(rms.var + self.obs_norm_epsilon), -self.clip_obs, self.clip_obs
-        ).astype(np.float32)
-
-    def predict(
-        self,
-        observation: np.ndarray | dict[str, np.ndarray],
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """Return the policy's action for (normalized) observations; ES policies are deterministic."""
-        return self.policy.predict(self.normalize_obs(observation), state, episode_start, deterministic)
-
-    # ------------------------------------------------------------------ backend
-    def _settings(self) -> EvalSettings:
-        cap = self.max_episode_steps
-        if cap is None and self._env_recipe is not None:
-            cap = self._env_recipe.spec.max_episode_steps
-        return EvalSettings(
-            episodes_per_candidate=int(self.episodes_per_candidate),
-            normalize_obs=bool(self.normalize_observations),
-            clip_obs=float(self.clip_obs),
-            obs_norm_epsilon=float(self.obs_norm_epsilon),
-            max_episode_steps=cap,
-            collect_obs_stats=bool(self.normalize_observations),
-        )
-
-    def resolved_backend(self) -> str:
-        """The backend name ``"auto"`` resolves to for this model's env."""
-        if self.backend != "auto":
-            return self.backend
-        if self._env_recipe is None or self._env_recipe.vectorization_mode == "vector_entry_point":
-            return "serial"
-        workers = available_cores() if self.n_workers is None else self.n_workers
-        return "processes" if workers > 1 else "serial"
-
-    def _make_backend(self) -> Backend:
-        name = self.resolved_backend()
-        settings = self._settings()
-        if self._env_recipe is None:
-            if name != "serial":
-                raise bad_value(
-                    "backend",
-                    name,
-                    "an SB3 VecEnv (or an env without a re-creatable spec) can only be evaluated "
-                    "in-process: use backend='serial', or pass the env id to use worker processes",
-                )
-            forward = make_forward(self._forward_spec, self.batched_forward, str(self.device))
-            evaluator = VecEnvEvaluator(self.env, forward, settings, self.population_size)
-            return SerialBackend(self.es, evaluator)
-        setup = WorkerSetup(
-            recipe=self._env_recipe,
-            forward_spec=self._forward_spec,
-            forward_kind=self.batched_forward,
-            device=str(self.device),
-            settings=settings,
+    def _make_strategy(self, theta0: np.ndarray, learning_rate: float, seed: int) -> OpenAIES:
+        """The OpenAI-ES optimiser (maximising returns) from the policy's initial parameters."""
+        return OpenAIES(
+            theta0,
+            sigma=self.sigma,
+            learning_rate=learning_rate,
             population_size=self.population_size,
+            antithetic=self.antithetic,
+            fitness_shaping=self.fitness_shaping,
+            optimizer=self.optimizer,
+            momentum=self.momentum,
+            beta1=self.beta1,
+            beta2=self.beta2,
+            weight_decay=self.weight_decay,
+            maximize=True,
+            seed=seed,
         )
-        if name == "serial":
-            return SerialBackend(self.es, build_evaluator(setup, np.arange(self.population_size)))
-        return backend_class(name)(self.es, setup, self.n_workers)  # type: ignore[call-arg]
-
-    def _get_backend(self) -> Backend:
-        if self._backend is None:
-            self._backend = self._make_backend()
-            self._backend_fp = self.es.fingerprint()
-        elif not self._backend.has_replicas:
-            self._backend.sync(self.es)  # cheap: points the backend at the current optimiser
-        return self._backend
-
-    def _sync_replicas(self, backend: Backend) -> None:
-        """Re-send the optimiser state if it changed outside an update (e.g. set_flat_params)."""
-        if backend.has_replicas:
-            fp = self.es.fingerprint()
-            if fp != self._backend_fp:
-                backend.sync(self.es)
-                self._backend_fp = fp
-
-    def close(self) -> None:
-        """Stop worker processes and close the population's environments."""
-        if self._backend is not None:
-            self._backend.close()
-            self._backend = None
-
-    def set_env(self, env: GymEnv | str, force_reset: bool = True) -> None:
-        """Replace the environment (ids are accepted); the population lanes are rebuilt."""
-        recipe = recipe_for(env, self.vectorization_mode)
-        if isinstance(env, str):
-            env = gym.make(env)
-        super().set_env(env, force_reset=force_reset)
-        self.close()
-        self._env_recipe = recipe
-
-    # ------------------------------------------------------------------ learning
-    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
-        if isinstance(callback, list):
-            callback = CallbackList(callback)
-        if not isinstance(callback, BaseCallback):
-            callback = ConvertCallback(callback)
-        if progress_bar:
-            callback = CallbackList([callback, ESProgressBarCallback()])
-        callback.init_callback(self)
-        return callback
-
-    def _setup_learn(
-        self,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        reset_num_timesteps: bool = True,
-        tb_log_name: str = "run",
-        progress_bar: bool = False,
-    ) -> tuple[int, BaseCallback]:
-        if self.env is None:
-            raise ConfigError(
-                "ESAlgo has no environment to learn on; pass env= to ESAlgo.load(...) or call "
-                "model.set_env(env) first"
-            )
-        if not isinstance(total_timesteps, (int, np.integer)) or total_timesteps < 0:
-            raise bad_value("total_timesteps", total_timesteps, "use an integer >= 0")
-        return super()._setup_learn(
-            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
-        )
-
-    def learn(
-        self: SelfESAlgo,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int | None = 1,
-        tb_log_name: str = "ESAlgo",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfESAlgo:
-        """Run generations until ``total_timesteps`` env steps have been used.
-
-        Args:
-            total_timesteps: Env-step budget (a lower bound: the last generation completes).
-            callback: SB3 callback(s); ``on_step`` runs once per generation and ``False`` stops
-                training (``EvalCallback``'s ``eval_freq`` therefore counts generations).
-            log_interval: Dump logs every this many generations (``None``: never).
-            tb_log_name: TensorBoard run name.
-            reset_num_timesteps: Reset the step counter (``False`` continues a previous run).
-            progress_bar: Show a tqdm/rich progress bar in env steps.
-
-        Returns:
-            The model.
-        """
-        total_timesteps, callback = self._setup_learn(
-            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
-        )
-        callback.on_training_start(locals(), globals())
-        backend = self._get_backend()
-        iteration = 0
-        while self.num_timesteps < total_timesteps:
-            self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
-            callback.on_rollout_start()
-            result = self._run_generation(backend)
-            iteration += 1
-            # What SB3 callbacks read from ``locals``: one finished episode per candidate episode.
-            dones = np.ones(result.returns.size, dtype=bool)
-            infos = [
-                {"episode": {"r": float(r), "l": int(n)}}
-                for r, n in zip(result.returns.ravel(), result.lengths.ravel(), strict=True)
-            ]
-            callback.update_locals(locals())
-            if not callback.on_step():
-                break
-            callback.on_rollout_end()
-            if log_interval is not None and iteration % log_interval == 0:
-                self.dump_logs(iteration)
-        callback.on_training_end()
-        return self
-
-    def _run_generation(self, backend: Backend) -> PopulationResult:
-        """Evaluate one population, update the parameters and statistics; return the results."""
-        es = self.es
-        t0 = time.perf_counter()
-        self._sync_replicas(backend)
-        ask = es.ask()
-        seeds = self._episode_rng.integers(0, _SEED_BOUND, size=int(self.episodes_per_candidate))
-        mean = var = None
-        if self.normalize_observations:
-            mean, var = self.obs_rms.mean.copy(), self.obs_rms.var.copy()
-        result = backend.evaluate(ask, EvalTask(seeds, mean, var))
-        t1 = time.perf_counter()
-        lr = float(self.lr_schedule(self._current_progress_remaining))
-        es.learning_rate = lr
-        fitness = result.fitness
-        stats = es.tell(ask, fitness, noise=backend.shared_noise(ask))
-        backend.tell(ask, fitness, lr)
-        if backend.has_replicas:
-            self._backend_fp = es.fingerprint()
-        self.policy.set_flat_params(es.theta)
-        moments = result.obs_moments()
-        if moments is not None and self.obs_rms is not None:
-            self.obs_rms.update_from_moments(*moments)
-        self.num_timesteps += result.env_steps
-        self._n_updates += 1
-        self._episode_num += result.returns.size
-        now = time.time() - self.start_time / 1e9
-        self.ep_info_buffer.extend(
-            {"r": float(r), "l": int(n), "t": now}
-            for r, n in zip(result.returns.ravel(), result.lengths.ravel(), strict=True)
-        )
-        log = self.logger.record
-        log("train/learning_rate", lr)
-        log("train/sigma", es.sigma)
-        log("train/fitness_mean", stats.fitness_mean)
-        log("train/fitness_std", stats.fitness_std)
-        log("train/fitness_max", stats.fitness_max)
-        log("train/fitness_min", stats.fitness_min)
-        log("train/grad_norm", stats.grad_norm)
-        log("train/step_norm", stats.step_norm)
-        log("train/param_norm", stats.theta_norm)
-        log("train/update_ratio", stats.update_ratio)
-        log("train/n_updates", self._n_updates, exclude="tensorboard")
-        log("rollout/generation_steps", result.env_steps)
-        log("rollout/idle_lane_steps", result.idle_steps)
-        log("time/eval_seconds", t1 - t0)
-        log("time/eval_cpu_seconds", result.cpu_seconds)
-        log("time/update_seconds", time.perf_counter() - t1)
-        return result
-
-    def dump_logs(self, iteration: int = 0) -> None:
-        """Write the logs (SB3 keys: ``rollout/ep_rew_mean``, ``time/fps``, ``train/...``)."""
-        time_elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
-        fps = int((self.num_timesteps - self._num_timesteps_at_start) / time_elapsed)
-        self.logger.record("time/iterations", iteration, exclude="tensorboard")
-        self.logger.record("time/generations", self._n_updates, exclude="tensorboard")
-        if self.ep_info_buffer:
-            self.logger.record("rollout/ep_rew_mean", safe_mean([ep["r"] for ep in self.ep_info_buffer]))
-            self.logger.record("rollout/ep_len_mean", safe_mean([ep["l"] for ep in self.ep_info_buffer]))
-        self.logger.record("time/fps", fps)
-        self.logger.record("time/time_elapsed", int(time_elapsed), exclude="tensorboard")
-        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
-        self.logger.dump(step=self.num_timesteps)
-
-    # ------------------------------------------------------------------ loading
-    @classmethod
-    def load(  # type: ignore[override]
-        cls: type[SelfESAlgo],
-        path: str | pathlib.Path | io.BufferedIOBase,
-        env: GymEnv | str | None = None,
-        device: th.device | str = "auto",
-        custom_objects: dict[str, Any] | None = None,
-        print_system_info: bool = False,
-        force_reset: bool = True,
-        **kwargs: Any,
-    ) -> SelfESAlgo:
-        """Load a model saved with :meth:`save` (SB3 semantics; ``env`` may be an env id).
-
-        The loaded model holds the exact parameters, Adam moments, random generator states and
-        observation statistics, so ``learn(..., reset_num_timesteps=False)`` continues the run
-        bit-for-bit.
-        """
-        recipe = None
-        if env is not None:
-            mode = kwargs.get("vectorization_mode", "auto")
-            recipe = recipe_for(env, mode)
-            if isinstance(env, str):
-                env = gym.make(env)
-        model = super().load(
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
-        model._env_recipe = recipe
-        model._backend = None
-        return model
 
 
 __all__ = ["ESAlgo", "ESProgressBarCallback"]

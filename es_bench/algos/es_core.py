@@ -1,7 +1,11 @@
 """OpenAI-ES (Salimans et al., 2017) as a NumPy ask/tell optimiser.
 
-This module knows nothing of Gymnasium or Stable-Baselines3: it optimises a flat parameter vector
-``theta`` given the fitness of the candidates it asked for.
+This module imports NumPy and nothing else outside es_bench (no Gymnasium, PyTorch or
+Stable-Baselines3): it optimises a flat parameter vector ``theta`` given the fitness of the
+candidates it asked for. :class:`OpenAIES` implements the
+:class:`~es_bench.algos.strategy.AskTellStrategy` seam the backends drive (and its
+:class:`~es_bench.algos.strategy.SharedNoiseStrategy` extension); fitness shaping is in
+:mod:`es_bench.algos.fitness`.
 
 One generation::
 
@@ -32,68 +36,20 @@ from __future__ import annotations
 import copy
 import math
 import zlib
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from es_bench.algos.fitness import FITNESS_SHAPINGS, centered_ranks, shape_fitness, zscore
+from es_bench.algos.strategy import Ask, TellStats
 from es_bench.errors import NonFiniteReturnError, bad_value
 
-FITNESS_SHAPINGS = ("centered_rank", "zscore", "none")
 OPTIMIZERS = ("adam", "sgd")
 _SEED_HIGH = 2**63 - 1
 # the constructor arguments a state_dict stores (besides the parameters and dtype)
 _HYPERPARAMETERS = ("sigma", "learning_rate", "population_size", "antithetic", "fitness_shaping",
                     "optimizer", "momentum", "beta1", "beta2", "epsilon", "weight_decay",
                     "maximize", "seed")
-
-
-def centered_ranks(fitness: np.ndarray) -> np.ndarray:
-    """Map fitness values to centered ranks in ``[-0.5, 0.5]``.
-
-    The smallest value gets ``-0.5`` and the largest ``+0.5``; tied values share their average
-    rank (so two candidates with equal fitness get equal weight, and an all-equal population
-    gives a zero gradient).
-
-    Args:
-        fitness: One-dimensional array of fitness values.
-
-    Returns:
-        A float64 array of the same shape.
-    """
-    x = np.asarray(fitness, dtype=np.float64).ravel()
-    n = x.size
-    if n < 2:
-        return np.zeros(n, dtype=np.float64)
-    order = np.argsort(x, kind="stable")
-    sorted_x = x[order]
-    ranks = np.empty(n, dtype=np.float64)
-    # Average the ranks of runs of equal values.
-    starts = np.flatnonzero(np.r_[True, sorted_x[1:] != sorted_x[:-1]])
-    ends = np.r_[starts[1:], n]
-    avg = (starts + ends - 1) / 2.0
-    ranks[order] = np.repeat(avg, ends - starts)
-    return ranks / (n - 1) - 0.5
-
-
-def zscore(fitness: np.ndarray) -> np.ndarray:
-    """Standardise fitness to zero mean and unit variance (zeros if all values are equal)."""
-    x = np.asarray(fitness, dtype=np.float64).ravel()
-    std = x.std()
-    if std == 0.0:
-        return np.zeros_like(x)
-    return (x - x.mean()) / std
-
-
-def shape_fitness(fitness: np.ndarray, method: str) -> np.ndarray:
-    """Apply a fitness shaping method by name (``"centered_rank"``, ``"zscore"``, ``"none"``)."""
-    if method == "centered_rank":
-        return centered_ranks(fitness)
-    if method == "zscore":
-        return zscore(fitness)
-    if method == "none":
-        return np.asarray(fitness, dtype=np.float64).ravel().copy()
-    raise bad_value("fitness_shaping", method, f"use one of {', '.join(FITNESS_SHAPINGS)}")
 
 
 def noise_from_seed(seed: int, num_params: int, dtype: np.dtype | type = np.float32) -> np.ndarray:
@@ -116,56 +72,6 @@ def noise_matrix(seeds: np.ndarray, num_params: int, dtype: np.dtype | type = np
     for row, seed in enumerate(seeds):
         out[row] = noise_from_seed(int(seed), num_params, dtype)
     return out
-
-
-@dataclass(frozen=True)
-class Ask:
-    """The noise seeds of one generation, as returned by :meth:`OpenAIES.ask`.
-
-    Attributes:
-        generation: Index of the generation (0 for the first ask).
-        seeds: int64 array, one seed per noise vector (``population_size // 2`` of them with
-            antithetic sampling, ``population_size`` without).
-        antithetic: Whether candidates come in ``(+eps, -eps)`` pairs.
-        population_size: Number of candidates.
-    """
-
-    generation: int
-    seeds: np.ndarray
-    antithetic: bool
-    population_size: int
-
-    def noise_index(self, candidate: int) -> tuple[int, float]:
-        """Return ``(row of seeds, sign)`` of a candidate's perturbation."""
-        if self.antithetic:
-            return candidate // 2, (1.0 if candidate % 2 == 0 else -1.0)
-        return candidate, 1.0
-
-    def noise_rows(self, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Vectorised :meth:`noise_index`: int64 rows and float64 signs of candidates ``indices``."""
-        idx = np.asarray(indices, dtype=np.int64)
-        if self.antithetic:
-            return idx // 2, np.where(idx % 2 == 0, 1.0, -1.0)
-        return idx, np.ones(idx.size)
-
-
-@dataclass(frozen=True)
-class TellStats:
-    """Diagnostics of one update (all plain floats, ready for a logger)."""
-
-    fitness_mean: float
-    fitness_std: float
-    fitness_max: float
-    fitness_min: float
-    grad_norm: float
-    step_norm: float
-    theta_norm: float
-    learning_rate: float
-
-    @property
-    def update_ratio(self) -> float:
-        """``|step| / |theta|`` (0 when theta is zero)."""
-        return self.step_norm / self.theta_norm if self.theta_norm > 0 else 0.0
 
 
 def _check_positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
@@ -277,6 +183,7 @@ class OpenAIES:
         self._v = np.zeros_like(theta)  # Adam second moment (unused by SGD)
         self._rng = np.random.Generator(np.random.PCG64(seed))
         self._cache: tuple[np.ndarray, np.ndarray] | None = None  # (seeds, noise) of last ask
+        self._partial: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (seeds, rows, noise)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -297,15 +204,26 @@ class OpenAIES:
             An :class:`Ask` to pass to :meth:`candidates` and :meth:`tell`.
         """
         seeds = self._rng.integers(0, _SEED_HIGH, size=self.num_noise, dtype=np.int64)
-        self._cache = None
+        self._cache = self._partial = None
         return Ask(self.generation, seeds, self.antithetic, self.population_size)
 
     def noise(self, ask: Ask) -> np.ndarray:
-        """Return the ``(num_noise, num_params)`` noise matrix of ``ask`` (cached per ask)."""
+        """Return the ``(num_noise, num_params)`` noise matrix of ``ask`` (cached per ask).
+
+        Rows built for a slice of candidates of the same ask (a worker's replica) are reused,
+        so a replica rebuilds only the other workers' rows for the update.
+        """
         if self._cache is not None and np.array_equal(self._cache[0], ask.seeds):
             return self._cache[1]
-        eps = noise_matrix(ask.seeds, self.num_params, self.dtype)
-        self._cache = (ask.seeds.copy(), eps)
+        eps = np.empty((ask.seeds.size, self.num_params), dtype=self.dtype)
+        missing = np.ones(ask.seeds.size, dtype=bool)
+        partial = self._partial
+        if partial is not None and np.array_equal(partial[0], ask.seeds):
+            eps[partial[1]] = partial[2]
+            missing[partial[1]] = False
+        for row in np.flatnonzero(missing):
+            eps[row] = noise_from_seed(int(ask.seeds[row]), self.num_params, self.dtype)
+        self._cache, self._partial = (ask.seeds.copy(), eps), None
         return eps
 
     def candidates(
@@ -347,8 +265,26 @@ class OpenAIES:
             eps = self._cache[1][rows]
         else:
             unique, inverse = np.unique(rows, return_inverse=True)
-            eps = noise_matrix(ask.seeds[unique], self.num_params, self.dtype)[inverse]
+            built = noise_matrix(ask.seeds[unique], self.num_params, self.dtype)
+            self._partial = (ask.seeds, unique, built)  # reused by noise() for the update
+            eps = built[inverse]
         return self.theta[None, :] + (signs * sigma)[:, None] * eps
+
+    def slice_candidates(self, ask: Ask, indices: np.ndarray, noise_out: np.ndarray) -> np.ndarray:
+        """:meth:`candidates` of a contiguous slice, writing the noise rows it owns into ``noise_out``.
+
+        A slice owns the rows whose first candidate (``2r`` with antithetic sampling) it holds,
+        so when several workers split the population, every row of the ``(num_noise,
+        num_params)`` matrix ``noise_out`` is written by exactly one of them (the processes
+        backend shares it through ``/dev/shm`` and passes it to :meth:`tell`).
+        """
+        idx = np.asarray(indices, dtype=np.int64)
+        rows, _ = ask.noise_rows(idx)
+        unique, inverse = np.unique(rows, return_inverse=True)
+        eps = noise_matrix(ask.seeds[unique], self.num_params, self.dtype)
+        owned = 2 * unique >= idx[0] if ask.antithetic else slice(None)
+        noise_out[unique[owned]] = eps[owned]
+        return self.candidates(ask, idx, eps=eps[inverse])
 
     def tell(self, ask: Ask, fitness: np.ndarray, noise: np.ndarray | None = None) -> TellStats:
         """Update theta from the fitness of the candidates of ``ask``.
@@ -409,6 +345,7 @@ class OpenAIES:
             step_norm=float(np.linalg.norm(step)),
             theta_norm=float(np.linalg.norm(self.theta)),
             learning_rate=float(self.learning_rate),
+            sigma=float(self.sigma),
         )
 
     def _optimizer_step(self, grad: np.ndarray) -> np.ndarray:
@@ -444,7 +381,7 @@ class OpenAIES:
                 "theta", f"vector of length {new.size}", f"use length {self.num_params}"
             )
         self.theta = new
-        self._cache = None
+        self._cache = self._partial = None
 
     def state_dict(self) -> dict[str, Any]:
         """Return a deep copy of everything needed to continue bit-for-bit.
@@ -489,7 +426,7 @@ class OpenAIES:
         self.step_count = int(state["step_count"])
         self._rng = np.random.Generator(np.random.PCG64())
         self._rng.bit_generator.state = copy.deepcopy(state["rng_state"])
-        self._cache = None
+        self._cache = self._partial = None
 
     def config(self) -> dict[str, Any]:
         """Return the hyperparameters as a dict (the ``config`` entry of :meth:`state_dict`)."""
@@ -507,6 +444,15 @@ class OpenAIES:
                  dtype=np.dtype(cfg["dtype"]))
         es.load_state_dict(state)
         return es
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle without the noise caches (rebuilt from the seeds when needed)."""
+        return {**self.__dict__, "_cache": None, "_partial": None}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Unpickle, also optimisers pickled before the slice cache existed (older saved models)."""
+        self.__dict__.update(state)
+        self._cache = self._partial = None
 
 
 __all__ = [

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from es_bench.algos import ESAlgo
-from es_bench.algos.backends import Backend, backend_names, register_backend
+from es_bench.algos.backends import SerialBackend, backend_names, register_backend
 from es_bench.errors import ConfigError, NonFiniteReturnError
 
 
@@ -119,31 +119,63 @@ def test_auto_backend_choice():
 
 
 def test_backends_are_pluggable():
-    class CountingSerial(Backend):
+    class CountingSerial(SerialBackend):
         name = "counting"
         calls = 0
 
-        def __init__(self, es, setup, n_workers=None):
-            from es_bench.algos.backends import SerialBackend, build_evaluator
-
-            super().__init__(es, n_workers)
-            self.inner = SerialBackend(es, build_evaluator(setup, np.arange(setup.population_size)))
-
-        def sync(self, es):
-            self.inner.sync(es)
-
         def evaluate(self, ask, task):
             CountingSerial.calls += 1
-            return self.inner.evaluate(ask, task)
+            return super().evaluate(ask, task)
 
     register_backend("counting", CountingSerial)
     assert "counting" in backend_names()
     model = ESAlgo("MlpPolicy", "CartPole-v1", population_size=4, seed=1, backend="counting")
     model.learn(500)
+    assert isinstance(model._backend, CountingSerial)
     assert CountingSerial.calls == model._n_updates >= 1
     reference = ESAlgo("MlpPolicy", "CartPole-v1", population_size=4, seed=1, backend="serial")
     reference.learn(500)
     np.testing.assert_array_equal(model.get_flat_params(), reference.get_flat_params())
+
+
+def test_backend_kwargs_reach_the_backend_and_bad_keys_name_the_valid_ones():
+    model = ESAlgo("MlpPolicy", "CartPole-v1", population_size=4, seed=0, backend="processes",
+                   n_workers=2, backend_kwargs={"start_method": "spawn"})
+    try:
+        model.learn(1)
+        assert model._backend._procs[0]._start_method == "spawn"
+    finally:
+        model.close()
+    with pytest.raises(ConfigError, match=r"invalid backend_kwargs: got 'num_cpu'; backend 'ray' "
+                                          r"takes address, num_cpus_per_worker, max_restarts") as info:
+        ESAlgo("MlpPolicy", "CartPole-v1", backend="ray", backend_kwargs={"num_cpu": 1})
+    assert "\n" not in str(info.value)
+    with pytest.raises(ConfigError, match="backend 'serial' takes no options"):
+        ESAlgo("MlpPolicy", "CartPole-v1", backend="serial", backend_kwargs={"start_method": "fork"})
+    with pytest.raises(ConfigError, match="backend 'auto' takes start_method"):
+        ESAlgo("MlpPolicy", "CartPole-v1", backend_kwargs={"address": "auto"})
+    with pytest.raises(ConfigError, match="invalid start_method: got 'thread'"):
+        ESAlgo("MlpPolicy", "CartPole-v1", backend="processes", backend_kwargs={"start_method": "thread"})
+    with pytest.raises(ConfigError, match="invalid num_cpus_per_worker: got 0"):
+        ESAlgo("MlpPolicy", "CartPole-v1", backend="ray", backend_kwargs={"num_cpus_per_worker": 0})
+    with pytest.raises(ConfigError, match="invalid backend_kwargs: got"):
+        ESAlgo("MlpPolicy", "CartPole-v1", backend_kwargs=["start_method"])
+    # "auto" passes each backend only its own options: serial here (a native vector env)
+    auto = ESAlgo("MlpPolicy", "FlappyBird-v0", population_size=4, seed=0,
+                  backend_kwargs={"start_method": "spawn"})
+    auto.learn(1)
+    assert auto.resolved_backend() == "serial" and isinstance(auto._backend, SerialBackend)
+
+
+def test_backend_kwargs_are_saved_and_can_be_replaced_at_load(tmp_path):
+    model = ESAlgo("MlpPolicy", "CartPole-v1", population_size=4, seed=0, backend="processes",
+                   n_workers=2, backend_kwargs={"start_method": "forkserver"})
+    model.save(tmp_path / "m.zip")
+    assert ESAlgo.load(tmp_path / "m.zip").backend_kwargs == {"start_method": "forkserver"}
+    loaded = ESAlgo.load(tmp_path / "m.zip", env="CartPole-v1", backend_kwargs={"start_method": "fork"})
+    assert loaded.backend_kwargs == {"start_method": "fork"}
+    with pytest.raises(ConfigError, match="backend 'processes' takes start_method"):
+        ESAlgo.load(tmp_path / "m.zip", backend_kwargs={"address": "auto"})
 
 
 @pytest.mark.parametrize(
@@ -157,7 +189,7 @@ def test_cnn_policy_serial_and_processes_agree_bit_for_bit(env_id, population, w
                                                            shaping):
     # The continuous cases feed every output's last bit into the update (raw-return weights);
     # the last one gives each worker a single candidate, where PyTorch's batch-of-one matmul
-    # used to round differently from the serial batch (see batched._one_thread).
+    # used to round differently from the serial batch (see batched.torch_forward._one_thread).
     kw = dict(population_size=population, seed=0, episodes_per_candidate=episodes,
               fitness_shaping=shaping,
               policy_kwargs={"features_extractor_kwargs": {"features_dim": 16}})

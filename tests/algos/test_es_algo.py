@@ -1,4 +1,5 @@
 import csv
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -297,3 +298,20 @@ def test_unsupported_policy_and_action_space():
 
     with pytest.raises(ConfigError, match="Discrete and Box action spaces only"):
         ESAlgo("MlpPolicy", MultiDiscreteEnv())
+
+
+def test_a_model_saved_by_es_bench_0_1_0_loads_and_continues_exactly():
+    # Saved by the previous layout (ESAlgo with its own master/replica protocol, OpenAIES pickled
+    # with its noise cache): CartPole-v1, population 4, net_arch [8], seed 11, after 2
+    # generations; the .npz holds what that version computed 2 generations later.
+    data = Path(__file__).parent / "data"
+    with open(data / "esalgo_0.1.0_cartpole.sb3", "rb") as f:
+        model = ESAlgo.load(f, env="CartPole-v1")
+    assert model._n_updates == 2 and model.backend_kwargs == {}
+    assert model.es._cache is None  # dropped on unpickling
+    model.learn(10**9, callback=lambda _l, _g: model._n_updates < 4, log_interval=None,
+                reset_num_timesteps=False)
+    expected = np.load(data / "esalgo_0.1.0_cartpole_continued.npz")
+    np.testing.assert_array_equal(model.get_flat_params(), expected["params"])
+    assert model.num_timesteps == int(expected["num_timesteps"])
+    assert model.es.fingerprint() == int(expected["fingerprint"])

@@ -215,3 +215,48 @@ def test_non_finite_fitness_is_refused_and_names_candidate():
     with pytest.raises(NonFiniteReturnError, match="candidate 13"):
         es.tell(ask, fit)
     np.testing.assert_array_equal(es.theta, before)
+
+
+@pytest.mark.parametrize("antithetic", [True, False])
+def test_a_replica_reuses_its_slice_noise_in_the_update(antithetic, monkeypatch):
+    # What a Ray actor does: build its slice's candidates, then apply the master's update.
+    from es_bench.algos import es_core
+
+    master, replica = make(antithetic=antithetic), make(antithetic=antithetic)
+    built = []
+    real = es_core.noise_from_seed
+    monkeypatch.setattr(es_core, "noise_from_seed", lambda s, n, d: built.append(s) or real(s, n, d))
+    for _ in range(3):
+        ask, _ = master.ask(), replica.ask()
+        np.testing.assert_array_equal(replica.candidates(ask, range(4, 12)), master.candidates(ask)[4:12])
+        built.clear()
+        fit = [sphere(c) for c in master.candidates(ask)]
+        master.tell(ask, fit)
+        replica.tell(ask, fit)
+        assert replica.fingerprint() == master.fingerprint()
+        assert len(built) == replica.num_noise - (4 if antithetic else 8)  # only the other rows
+
+
+def test_slice_candidates_write_each_owned_noise_row_once():
+    es = make(population_size=10)
+    ask = es.ask()
+    shared = np.full((5, es.num_params), np.nan, dtype=np.float32)
+    parts = [es.slice_candidates(ask, np.arange(a, b), shared) for a, b in ((0, 4), (4, 7), (7, 10))]
+    np.testing.assert_array_equal(np.concatenate(parts), es.candidates(ask))
+    np.testing.assert_array_equal(shared, es.noise(ask))
+
+
+def test_pickles_without_the_noise_caches():
+    es = make(population_size=20)
+    ask = es.ask()
+    es.candidates(ask)
+    assert es._cache is not None
+    copy = pickle.loads(pickle.dumps(es))
+    assert copy._cache is None and copy._partial is None
+    assert copy.fingerprint() == es.fingerprint()
+    np.testing.assert_array_equal(copy.candidates(ask), es.candidates(ask))
+    old = dict(es.__dict__)  # as pickled by es_bench 0.1.0: with a cache, without _partial
+    del old["_partial"]
+    legacy = OpenAIES.__new__(OpenAIES)
+    legacy.__setstate__(old)
+    assert legacy._cache is None and legacy._partial is None

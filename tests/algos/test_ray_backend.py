@@ -31,23 +31,9 @@ def ray_cluster():
     ray.shutdown()
 
 
-@pytest.fixture
-def ray_defaults():
-    from es_bench.algos.ray_backend import set_ray_backend_defaults
-
-    yield set_ray_backend_defaults
-    set_ray_backend_defaults()
-
-
-@pytest.fixture(params=["broadcast", "replicas"])
-def param_sync(request, ray_defaults):
-    """Run the test with both ways of getting the parameters to the actors."""
-    ray_defaults(param_sync=request.param)
-    return request.param
-
-
-def _model(backend: str, n_workers: int | None = 2, seed: int = 0) -> ESAlgo:
-    return ESAlgo("MlpPolicy", ENV, population_size=POP, seed=seed, backend=backend, n_workers=n_workers)
+def _model(backend: str, n_workers: int | None = 2, seed: int = 0, **backend_kwargs) -> ESAlgo:
+    return ESAlgo("MlpPolicy", ENV, population_size=POP, seed=seed, backend=backend,
+                  n_workers=n_workers, backend_kwargs=backend_kwargs or None)
 
 
 def _snapshot(model: ESAlgo) -> dict:
@@ -110,10 +96,11 @@ def _at_generation(gen: int, action):
 
 
 @pytest.mark.parametrize("n_workers", [2, 1])
-def test_bit_for_bit_with_processes_backend(ray_cluster, reference, n_workers, param_sync):
+def test_bit_for_bit_with_processes_backend(ray_cluster, reference, n_workers):
     snap, comm = _learn_ray(n_workers)
     _assert_identical(reference, snap)
     assert comm.reruns == 0 and comm.generations == reference["generation"]
+    assert comm.syncs == n_workers  # the replicas never needed the full state again
 
 
 def test_serial_backend_gives_the_same_run(reference):
@@ -140,7 +127,7 @@ def _wait_until_alive(actor, old_pid: int | None = None, timeout: float = 60.0) 
         time.sleep(0.2)
 
 
-def test_sigkilled_actor_mid_generation_loses_nothing(ray_cluster, reference, param_sync):
+def test_sigkilled_actor_mid_generation_loses_nothing(ray_cluster, reference):
     killed = []
 
     def kill(backend) -> None:
@@ -164,7 +151,7 @@ def test_sigkilled_actor_mid_generation_loses_nothing(ray_cluster, reference, pa
         reruns = comm.reruns
         model.learn(POP * 100, reset_num_timesteps=False)
         assert comm.syncs == 3 and comm.reruns == reruns  # 2 initial + 1 for the restarted actor
-        assert all(slot.healthy for slot in backend._slots)
+        assert all(slot.healthy for slot in backend.pool.slots)
     finally:
         model.close()
 
@@ -181,24 +168,26 @@ def test_permanently_killed_actor_is_dropped(ray_cluster, reference):
     assert comm.reruns >= 1 and comm.dropped_workers == 1
 
 
-def test_drifted_replica_fetches_the_master_parameters(ray_cluster, reference, ray_defaults):
-    ray_defaults(param_sync="replicas")
+def test_out_of_step_replica_is_resynced(ray_cluster, reference):
     model = _model("ray", 2)
     try:
         backend = model._get_backend()
         model.learn(POP * 100)
-        # Give actor 1 other parameters (as a replica whose BLAS rounds differently would have):
-        # it must notice and fetch the master's parameters; nothing is re-run, results unchanged.
-        state = backend.es.state_dict()
-        ray.get(backend.actors[1].sync.remote({**state, "theta": state["theta"] + np.float32(0.5)}))
+        # Give actor 1 other parameters behind the driver's back: its next slice must be refused
+        # (fingerprint mismatch), the actor re-synced and the slice re-run; results unchanged.
+        es = backend.strategy
+        state = es.state_dict()
+        wrong = (type(es), {**state, "theta": state["theta"] + np.float32(0.5)})
+        ray.get(backend.actors[1].sync.remote(wrong))
+        syncs = backend.comm.syncs
         model.learn(STEPS - model.num_timesteps, reset_num_timesteps=False)
-        assert backend.comm.theta_fetches == 1 and backend.comm.reruns == 0
+        assert backend.comm.reruns == 1 and backend.comm.syncs == syncs + 1
         _assert_identical(reference, _snapshot(model))
     finally:
         model.close()
 
 
-def test_restarted_actor_without_replica_is_resynced(ray_cluster, reference, param_sync):
+def test_restarted_actor_without_replica_is_resynced(ray_cluster, reference):
     model = _model("ray", 2)
     try:
         backend = model._get_backend()
@@ -214,21 +203,24 @@ def test_restarted_actor_without_replica_is_resynced(ray_cluster, reference, par
         model.close()
 
 
-def test_large_population_matches_serial_backend(ray_cluster, param_sync):
-    # 512 candidates: the driver's multi-threaded BLAS may round the update differently from the
-    # single-threaded actors; the results must still be the serial backend's, bit for bit.
+def test_large_population_matches_serial_backend(ray_cluster):
+    # 512 candidates: the driver (multi-threaded BLAS) and the 1-thread actors must apply the
+    # same update bit for bit (the noise is summed in a fixed order), and each replica reuses
+    # its own slice's noise rows in the update; the results are the serial backend's.
     snaps = []
     for backend in ("serial", "ray"):
         model = ESAlgo("MlpPolicy", ENV, population_size=512, seed=3, backend=backend, n_workers=2)
         try:
             model.learn(512 * 16 * 3)
             snaps.append(_snapshot(model))
+            if backend == "ray":
+                assert model._backend.comm.syncs == 2  # no replica ever fell out of step
         finally:
             model.close()
     _assert_identical(*snaps)
 
 
-def test_bytes_per_generation(ray_cluster, param_sync):
+def test_bytes_per_generation(ray_cluster):
     model = _model("ray", 2)
     try:
         model.learn(POP * 200)
@@ -238,13 +230,10 @@ def test_bytes_per_generation(ray_cluster, param_sync):
         obs_dim = int(np.prod(model.observation_space.shape))
         # Returns + lengths + per-candidate observation sums (float64), plus pickling framing.
         assert comm.last_from_workers < POP * (16 + 16 * obs_dim) + 2 * 1500
-        seeds = 2 * 1500  # noise + episode seeds, obs mean/var, slice bounds (+ fitness), framing
-        if param_sync == "replicas":  # no parameters after the first full state
-            assert per_gen["to_workers"] < seeds
-            assert comm.syncs == 2 and comm.sync_bytes >= 2 * 3 * num_params * 4
-        else:  # the parameters, once per actor and generation
-            assert 2 * num_params * 4 < per_gen["to_workers"] < 2 * num_params * 4 + seeds
-            assert comm.syncs == 2
+        # To each actor: noise + episode seeds, obs mean/var, slice bounds and fingerprint, then
+        # the fitness vector; never the parameters after the first full state.
+        assert per_gen["to_workers"] < 2 * 2000 < num_params * 4
+        assert comm.syncs == 2 and comm.sync_bytes >= 2 * 3 * num_params * 4
     finally:
         model.close()
 
@@ -257,19 +246,19 @@ def test_without_ray_installed_the_error_says_how_to_install(monkeypatch):
     model.close()
 
 
-def test_bad_options_are_one_line_errors():
-    from es_bench.algos.ray_backend import set_ray_backend_defaults
+@pytest.mark.parametrize("option", ["num_cpu", "param_sync", "obs_stats"])
+def test_bad_options_are_one_line_errors(option):
     from es_bench.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="invalid option"):
-        set_ray_backend_defaults(num_cpu=1)
-    set_ray_backend_defaults()
+    with pytest.raises(ConfigError, match=f"invalid backend_kwargs: got '{option}'; backend 'ray' "
+                                          "takes address, num_cpus_per_worker") as info:
+        _model("ray", 2, **{option: 1})
+    assert "\n" not in str(info.value)
 
 
-def test_workers_the_cluster_cannot_place_do_not_block_training(ray_cluster, reference, ray_defaults):
+def test_workers_the_cluster_cannot_place_do_not_block_training(ray_cluster, reference):
     # 2 CPUs, 1.5 per worker: only one of the two actors can start; it evaluates both slices.
-    ray_defaults(num_cpus_per_worker=1.5, startup_timeout_s=3)
-    model = _model("ray", 2)
+    model = _model("ray", 2, num_cpus_per_worker=1.5, startup_timeout_s=10)
     try:
         with pytest.warns(RuntimeWarning, match="1 of 2 Ray ES workers did not start"):
             model._get_backend()
@@ -279,29 +268,10 @@ def test_workers_the_cluster_cannot_place_do_not_block_training(ray_cluster, ref
         model.close()
 
 
-def test_no_placeable_worker_is_a_one_line_error(ray_cluster, ray_defaults):
+def test_no_placeable_worker_is_a_one_line_error(ray_cluster):
     from es_bench.errors import EsBenchError
 
-    ray_defaults(num_cpus_per_worker=3, startup_timeout_s=1)
-    model = _model("ray", 1)
+    model = _model("ray", 1, num_cpus_per_worker=3, startup_timeout_s=1)
     with pytest.raises(EsBenchError, match="none of the 1 Ray ES workers started within 1 s"):
         model.learn(100)
     model.close()
-
-
-def test_per_slice_obs_stats_ship_one_row_per_actor(ray_cluster, ray_defaults):
-    ray_defaults(obs_stats="per_slice")
-    exact = _model("serial", None)
-    model = _model("ray", 2)
-    try:
-        exact.learn(1)  # one generation each
-        model.learn(1)
-        comm = model._backend.comm
-        obs_dim = int(np.prod(model.observation_space.shape))
-        assert comm.last_from_workers < POP * 16 + 2 * 16 * obs_dim + 2 * 1500
-        assert model.num_timesteps == exact.num_timesteps
-        np.testing.assert_allclose(model.obs_rms.mean, exact.obs_rms.mean, rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(model.obs_rms.var, exact.obs_rms.var, rtol=1e-12, atol=1e-15)
-    finally:
-        model.close()
-        exact.close()

@@ -6,18 +6,18 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 
 from es_bench.algos.batched import make_forward, spec_from_policy
-from es_bench.algos.evaluation import (
+from es_bench.algos.lanes import SyncLanes, recipe_for
+from es_bench.algos.policies import MlpPolicy
+from es_bench.algos.rollouts import (
     EvalSettings,
     EvalTask,
-    LockstepEvaluator,
+    LockstepRollouts,
     ObsMoments,
     ObsNormalizer,
     PopulationResult,
-    VecEnvEvaluator,
+    VecEnvRollouts,
     moments_chunk,
 )
-from es_bench.algos.lanes import SyncLanes, recipe_for
-from es_bench.algos.policies import MlpPolicy
 from es_bench.errors import NonFiniteReturnError
 
 
@@ -30,10 +30,11 @@ def make_population(env_id: str, p: int, seed: int = 0, scale: float = 0.5, **po
     return pol, params
 
 
-def evaluator(env_id: str, pol, p: int, settings: EvalSettings, mode: str = "auto", offset: int = 0):
+def rollouts(env_id: str, pol, p: int, settings: EvalSettings, mode: str = "auto", offset: int = 0):
     recipe = recipe_for(env_id, mode)
     lanes = recipe.make_lanes(p * settings.episodes_per_candidate)
-    return LockstepEvaluator(lanes, make_forward(spec_from_policy(pol)), settings, p, offset)
+    return LockstepRollouts(lanes, make_forward(spec_from_policy(pol)), settings,
+                            num_candidates=p, candidate_offset=offset)
 
 
 def rollout(pol, params, env_id: str, seed: int, cap: int | None = None) -> tuple[float, int]:
@@ -54,7 +55,7 @@ def rollout(pol, params, env_id: str, seed: int, cap: int | None = None) -> tupl
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "FlappyBird-v0"])
 def test_lockstep_returns_equal_single_env_rollouts(env_id):
     pol, params = make_population(env_id, 4)
-    ev = evaluator(env_id, pol, 4, EvalSettings(episodes_per_candidate=2))
+    ev = rollouts(env_id, pol, 4, EvalSettings(episodes_per_candidate=2))
     seeds = np.array([11, 12])
     res = ev.evaluate(params, EvalTask(seeds))
     assert res.returns.shape == res.lengths.shape == (4, 2)
@@ -77,7 +78,7 @@ def test_native_vector_env_is_used_for_flappy_and_sync_for_cartpole():
 
 def test_env_steps_are_counted_exactly(step_counter):
     pol, params = make_population("es_bench_test/CountingCartPole-v0", 6)
-    ev = evaluator("es_bench_test/CountingCartPole-v0", pol, 6, EvalSettings(episodes_per_candidate=3))
+    ev = rollouts("es_bench_test/CountingCartPole-v0", pol, 6, EvalSettings(episodes_per_candidate=3))
     res = ev.evaluate(params, EvalTask(np.array([1, 2, 3])))
     assert step_counter.steps == res.env_steps > 0
     assert res.idle_steps == 0  # sync lanes only step running episodes
@@ -85,7 +86,7 @@ def test_env_steps_are_counted_exactly(step_counter):
 
 def test_idle_lanes_of_a_vector_env_are_reported_not_counted():
     pol, params = make_population("FlappyBird-v0", 4)
-    ev = evaluator("FlappyBird-v0", pol, 4, EvalSettings())
+    ev = rollouts("FlappyBird-v0", pol, 4, EvalSettings())
     res = ev.evaluate(params, EvalTask(np.array([5])))
     longest = int(res.lengths.max())
     assert res.env_steps + res.idle_steps == 4 * longest
@@ -95,7 +96,7 @@ def test_max_episode_steps_truncates():
     pol, params = make_population("CartPole-v1", 4, scale=0.0)
     with th.no_grad():
         params[:] = 0.0  # constant action: episodes still last > 5 steps
-    ev = evaluator("CartPole-v1", pol, 4, EvalSettings(max_episode_steps=5))
+    ev = rollouts("CartPole-v1", pol, 4, EvalSettings(max_episode_steps=5))
     res = ev.evaluate(params, EvalTask(np.array([0])))
     assert res.lengths.max() == 5
 
@@ -103,7 +104,7 @@ def test_max_episode_steps_truncates():
 def test_common_random_numbers_same_candidate_same_episode():
     pol, params = make_population("FlappyBird-v0", 4)
     params[1] = params[0]
-    ev = evaluator("FlappyBird-v0", pol, 4, EvalSettings(episodes_per_candidate=3))
+    ev = rollouts("FlappyBird-v0", pol, 4, EvalSettings(episodes_per_candidate=3))
     res = ev.evaluate(params, EvalTask(np.array([7, 8, 9])))
     np.testing.assert_array_equal(res.returns[0], res.returns[1])
 
@@ -114,10 +115,10 @@ def test_slices_give_identical_results_to_the_full_population(env_id):
     settings = EvalSettings(episodes_per_candidate=2, normalize_obs=True, collect_obs_stats=True)
     obs_dim = gym.make(env_id).observation_space.shape
     task = EvalTask(np.array([3, 4]), np.full(obs_dim, 0.1), np.full(obs_dim, 2.0))
-    full = evaluator(env_id, pol, 6, settings).evaluate(params, task)
+    full = rollouts(env_id, pol, 6, settings).evaluate(params, task)
     parts = [
-        evaluator(env_id, pol, 3, settings, offset=0).evaluate(params[:3], task),
-        evaluator(env_id, pol, 3, settings, offset=3).evaluate(params[3:], task),
+        rollouts(env_id, pol, 3, settings, offset=0).evaluate(params[:3], task),
+        rollouts(env_id, pol, 3, settings, offset=3).evaluate(params[3:], task),
     ]
     joined = PopulationResult.concatenate(parts)
     np.testing.assert_array_equal(full.returns, joined.returns)
@@ -131,7 +132,7 @@ def test_slices_give_identical_results_to_the_full_population(env_id):
 def test_obs_moments_of_a_slice_match_the_population_with_the_population_chunk():
     # A lane's sums are accumulated chunk by chunk, so a worker holding half of the lanes must
     # use the chunk length of the whole population: with its own (longer) chunk the sums of 1024
-    # lanes x 17 dims round differently from the serial evaluator's.
+    # lanes x 17 dims round differently from the serial rollouts'.
     rng = np.random.default_rng(0)
     steps, lanes, dim = 300, 1024, 17
     obs = rng.standard_normal((steps, lanes, dim))
@@ -152,13 +153,13 @@ def test_obs_moments_of_a_slice_match_the_population_with_the_population_chunk()
 
 
 def test_worker_slices_use_the_population_moments_chunk():
-    from es_bench.algos.backends import WorkerSetup, build_evaluator
+    from es_bench.algos.backends import WorkerSetup, build_rollouts
 
     pol, _ = make_population("Pendulum-v1", 2)
     settings = EvalSettings(episodes_per_candidate=2, normalize_obs=True, collect_obs_stats=True)
     setup = WorkerSetup(recipe_for("Pendulum-v1"), spec_from_policy(pol), "auto", "cpu", settings,
                         population_size=3000)
-    part = build_evaluator(setup, np.arange(1500, 1501))  # the serial one: np.arange(3000)
+    part = build_rollouts(setup, np.arange(1500, 1501))  # the serial one: np.arange(3000)
     try:
         assert part.moments_chunk == moments_chunk(6000, (3,)) < moments_chunk(2, (3,))
     finally:
@@ -183,7 +184,7 @@ def test_obs_moments_match_direct_computation():
 def test_population_moments_update_running_mean_std_like_direct_update():
     pol, params = make_population("CartPole-v1", 4)
     settings = EvalSettings(normalize_obs=True, collect_obs_stats=True)
-    res = evaluator("CartPole-v1", pol, 4, settings).evaluate(
+    res = rollouts("CartPole-v1", pol, 4, settings).evaluate(
         params, EvalTask(np.array([0]), np.zeros(4), np.ones(4))
     )
     mean, var, count = res.obs_moments()
@@ -210,16 +211,16 @@ def test_nan_return_raises_and_names_the_candidate():
     last_bias = pol.num_params - 1
     params[2, last_bias] = 5.0
     lanes = SyncLanes([gym.make("es_bench_test/NaNReward-v0") for _ in range(4)])
-    ev = LockstepEvaluator(lanes, make_forward(spec_from_policy(pol)), EvalSettings(), 4, candidate_offset=8)
+    ev = LockstepRollouts(lanes, make_forward(spec_from_policy(pol)), EvalSettings(), 4, candidate_offset=8)
     with pytest.raises(NonFiniteReturnError, match="candidate 10 returned nan in episode 0"):
         ev.evaluate(params, EvalTask(np.array([0])))
 
 
-def test_vecenv_evaluator_runs_all_episodes_reproducibly():
+def test_vecenv_rollouts_run_all_episodes_reproducibly():
     pol, params = make_population("CartPole-v1", 6)
     settings = EvalSettings(episodes_per_candidate=2, normalize_obs=True, collect_obs_stats=True)
     venv = make_vec_env("CartPole-v1", n_envs=4, seed=0)
-    ev = VecEnvEvaluator(venv, make_forward(spec_from_policy(pol)), settings, 6)
+    ev = VecEnvRollouts(venv, make_forward(spec_from_policy(pol)), settings, 6)
     task = EvalTask(np.array([5, 6]), np.zeros(4), np.ones(4))
     a = ev.evaluate(params, task)
     b = ev.evaluate(params, task)
@@ -233,8 +234,8 @@ def test_sync_and_async_lanes_agree():
     pol, params = make_population("CartPole-v1", 3)
     settings = EvalSettings(episodes_per_candidate=2)
     task = EvalTask(np.array([21, 22]))
-    sync = evaluator("CartPole-v1", pol, 3, settings, mode="sync")
-    asyn = evaluator("CartPole-v1", pol, 3, settings, mode="async")
+    sync = rollouts("CartPole-v1", pol, 3, settings, mode="sync")
+    asyn = rollouts("CartPole-v1", pol, 3, settings, mode="async")
     try:
         a, b = sync.evaluate(params, task), asyn.evaluate(params, task)
     finally:

@@ -1,12 +1,14 @@
-"""Population evaluation: ``P`` candidates x ``E`` episodes stepped in lockstep.
+"""The population's rollouts: ``P`` candidates x ``E`` episodes stepped in lockstep.
 
-:class:`LockstepEvaluator` gives lane ``c * E + e`` to episode ``e`` of candidate ``c`` and
+(Not the periodic evaluation of the trained policy: that is ``es_bench.protocols.evaluation``.)
+
+:class:`LockstepRollouts` gives lane ``c * E + e`` to episode ``e`` of candidate ``c`` and
 steps all lanes together, with one batched forward pass per step for the whole population
 (see :mod:`es_bench.algos.batched`). The Python work per step is a fixed number of NumPy calls,
 whatever ``P`` is. Every generation draws ``E`` episode seeds; episode ``e`` of every candidate
 uses seed ``e`` (common random numbers: candidates are compared on the same episodes).
 
-:class:`VecEnvEvaluator` runs the same ``P * E`` episodes through a user-supplied SB3
+:class:`VecEnvRollouts` runs the same ``P * E`` episodes through a user-supplied SB3
 ``VecEnv`` with fewer slots, handing each slot the next episode when its current one ends.
 
 Both return a :class:`PopulationResult`: returns and lengths per (candidate, episode), the
@@ -236,18 +238,19 @@ class ObsMoments:
         self._k = 0
 
 
-class LockstepEvaluator:
-    """Evaluate ``population_size`` candidates x ``E`` episodes on ``P * E`` lanes in lockstep.
+class LockstepRollouts:
+    """Play ``num_candidates`` candidates x ``E`` episodes on ``num_candidates * E`` lanes in lockstep.
 
     Args:
-        lanes: ``population_size * episodes_per_candidate`` lanes.
+        lanes: ``num_candidates * episodes_per_candidate`` lanes.
         forward: The batched forward of the policy.
         settings: Evaluation settings.
-        population_size: Number of candidates this evaluator handles.
+        num_candidates: Number of candidates these rollouts play (a worker's slice, or the
+            whole population).
         candidate_offset: Global index of its first candidate (for error messages).
-        total_population: Candidates of the whole population this evaluator has a slice of
-            (default: ``population_size``); sets the observation-moment chunk length
-            (:func:`moments_chunk`), so that slices give the serial evaluator's bits.
+        total_population: Candidates of the whole population the slice belongs to (default:
+            ``num_candidates``); sets the observation-moment chunk length
+            (:func:`moments_chunk`), so that slices give the whole population's bits.
     """
 
     def __init__(
@@ -255,25 +258,25 @@ class LockstepEvaluator:
         lanes: Lanes,
         forward: BatchedForward,
         settings: EvalSettings,
-        population_size: int,
+        num_candidates: int,
         candidate_offset: int = 0,
         total_population: int | None = None,
     ) -> None:
         e = settings.episodes_per_candidate
-        if lanes.num_lanes != population_size * e:
+        if lanes.num_lanes != num_candidates * e:
             raise bad_value(
                 "lanes",
                 f"{lanes.num_lanes} lanes",
-                f"need population_size * episodes = {population_size * e}",
+                f"need num_candidates * episodes = {num_candidates * e}",
             )
         self.lanes = lanes
         self.forward = forward
         self.settings = settings
-        self.population_size = population_size
+        self.num_candidates = num_candidates
         self.candidate_offset = candidate_offset
         self.head = ActionHead(lanes.action_space)
         self.obs_shape = tuple(lanes.observation_space.shape)
-        total = population_size if total_population is None else total_population
+        total = num_candidates if total_population is None else total_population
         self.moments_chunk = moments_chunk(total * e, self.obs_shape)
 
     def evaluate(self, params: np.ndarray, task: EvalTask) -> PopulationResult:
@@ -284,10 +287,10 @@ class LockstepEvaluator:
         """
         cpu0 = time.process_time()
         st = self.settings
-        p, e = self.population_size, st.episodes_per_candidate
+        p, e = self.num_candidates, st.episodes_per_candidate
         n = p * e
         if params.shape[0] != p:
-            raise bad_value("params", f"{params.shape[0]} candidates", f"this evaluator runs {p}")
+            raise bad_value("params", f"{params.shape[0]} candidates", f"these rollouts play {p}")
         seeds = np.tile(np.asarray(task.episode_seeds, dtype=np.int64)[:e], p).tolist()
         self.forward.prepare(params)
         norm = None
@@ -345,7 +348,7 @@ class LockstepEvaluator:
         self.lanes.close()
 
 
-class VecEnvEvaluator:
+class VecEnvRollouts:
     """Evaluate a population through an SB3 ``VecEnv`` (slots reassigned as episodes end).
 
     Episodes are dealt in candidate-major order; the VecEnv is seeded with the generation's first
@@ -356,16 +359,16 @@ class VecEnvEvaluator:
         venv: An SB3 ``VecEnv`` (e.g. from ``make_vec_env``), used as given.
         forward: The batched forward of the policy.
         settings: Evaluation settings (``max_episode_steps`` is not applied).
-        population_size: Number of candidates.
+        num_candidates: Number of candidates (the whole population).
     """
 
     def __init__(
-        self, venv: Any, forward: BatchedForward, settings: EvalSettings, population_size: int
+        self, venv: Any, forward: BatchedForward, settings: EvalSettings, num_candidates: int
     ) -> None:
         self.venv = venv
         self.forward = forward
         self.settings = settings
-        self.population_size = population_size
+        self.num_candidates = num_candidates
         self.head = ActionHead(venv.action_space)
         self.obs_shape = tuple(venv.observation_space.shape)
 
@@ -373,7 +376,7 @@ class VecEnvEvaluator:
         """Run the ``P * E`` episodes with the candidates ``params``."""
         cpu0 = time.process_time()
         st = self.settings
-        p, e = self.population_size, st.episodes_per_candidate
+        p, e = self.num_candidates, st.episodes_per_candidate
         total = p * e
         venv = self.venv
         slots = venv.num_envs
@@ -435,10 +438,10 @@ __all__ = [
     "ActionHead",
     "EvalSettings",
     "EvalTask",
-    "LockstepEvaluator",
+    "LockstepRollouts",
     "ObsMoments",
     "ObsNormalizer",
     "PopulationResult",
-    "VecEnvEvaluator",
+    "VecEnvRollouts",
     "moments_chunk",
 ]

@@ -1,0 +1,490 @@
+"""``PopulationAlgorithm``: a population-based ask/tell strategy as a Stable-Baselines3 algorithm.
+
+``ESAlgo`` (:mod:`es_bench.algos.es_algo`) is to this class what SB3's ``PPO`` is to
+``OnPolicyAlgorithm``: it adds its hyperparameters and builds its strategy
+(:meth:`PopulationAlgorithm._make_strategy`, any :class:`~es_bench.algos.strategy.AskTellStrategy`);
+the rest is here. Each generation (one ``learn`` iteration):
+
+1. the model draws ``E`` episode seeds and asks its backend (:mod:`es_bench.algos.backends`)
+   for a generation with the current learning rate;
+2. the backend asks the strategy for the noise seeds, evaluates the ``P`` candidates x ``E``
+   episodes in lockstep with one batched forward pass per step (:mod:`es_bench.algos.rollouts`),
+   tells the master strategy and its workers' replicas the fitness, and returns the rollouts
+   and the update's statistics;
+3. the policy receives the new parameters and the observation statistics absorb the
+   observations the candidates saw (Salimans et al. 2017);
+4. ``num_timesteps`` grows by the exact number of env steps of those episodes, the callbacks'
+   ``on_step`` runs once (returning ``False`` stops training) and logs are written every
+   ``log_interval`` generations.
+
+Everything that determines the future (parameters, optimiser moments, both random generators,
+observation statistics, counters) is saved by :meth:`save`, so a model saved between
+generations and loaded again continues exactly as if it had never stopped.
+"""
+
+from __future__ import annotations
+
+import io
+import pathlib
+import sys
+import time
+from abc import abstractmethod
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import (
+    BaseCallback,
+    CallbackList,
+    ConvertCallback,
+    ProgressBarCallback,
+)
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import is_image_space
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import safe_mean
+
+from es_bench.algos.backends import (
+    Backend,
+    WorkerSetup,
+    backend_names,
+    check_backend_kwargs,
+    make_backend,
+    resolve_backend,
+)
+from es_bench.algos.batched import spec_from_policy
+from es_bench.algos.lanes import VECTORIZATION_MODES, EnvRecipe, recipe_for
+from es_bench.algos.policies import CnnPolicy, ESPolicy, MlpPolicy, check_spaces
+from es_bench.algos.rollouts import EvalSettings, EvalTask, PopulationResult
+from es_bench.algos.strategy import AskTellStrategy
+from es_bench.errors import ConfigError, bad_value
+
+SelfPopulationAlgorithm = TypeVar("SelfPopulationAlgorithm", bound="PopulationAlgorithm")
+
+_SEED_BOUND = 2**31 - 1
+
+
+class ESProgressBarCallback(ProgressBarCallback):
+    """SB3's progress bar, advanced by the env steps of each generation (not ``num_envs``)."""
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        self._last = self.model.num_timesteps
+
+    def _on_step(self) -> bool:
+        self.pbar.update(self.model.num_timesteps - self._last)
+        self._last = self.model.num_timesteps
+        return True
+
+
+class PopulationAlgorithm(BaseAlgorithm):
+    """An SB3 algorithm whose update is an ask/tell strategy over populations a backend evaluates.
+
+    Subclasses implement :meth:`_make_strategy`, take their own hyperparameters, pass the rest
+    on and call ``self._setup_model()`` (unless loading); see
+    :class:`~es_bench.algos.es_algo.ESAlgo` for the meaning of each argument.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "CnnPolicy": CnnPolicy,
+    }
+    policy: ESPolicy
+    es: AskTellStrategy
+
+    def __init__(
+        self,
+        policy: str | type[ESPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 0.01,
+        *,
+        population_size: int = 16,
+        episodes_per_candidate: int = 1,
+        normalize_observations: bool | None = None,
+        clip_obs: float = 10.0,
+        max_episode_steps: int | None = None,
+        backend: str = "auto",
+        n_workers: int | None = None,
+        backend_kwargs: dict[str, Any] | None = None,
+        vectorization_mode: str = "auto",
+        batched_forward: str = "auto",
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+    ) -> None:
+        if isinstance(policy, str):
+            if policy not in self.policy_aliases:
+                raise bad_value("policy", policy, f"use one of {sorted(self.policy_aliases)}")
+            policy = self.policy_aliases[policy]
+        if vectorization_mode not in VECTORIZATION_MODES:
+            raise bad_value("vectorization_mode", vectorization_mode, f"use one of {VECTORIZATION_MODES}")
+        if backend != "auto" and backend not in backend_names():
+            raise bad_value("backend", backend, f"use 'auto' or one of {', '.join(backend_names())}")
+        self.vectorization_mode = vectorization_mode
+        self._env_recipe: EnvRecipe | None = recipe_for(env, vectorization_mode) if env is not None else None
+        super().__init__(
+            policy=policy,
+            env=env,
+            learning_rate=learning_rate,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            support_multi_env=True,
+            seed=seed,
+        )
+        self.population_size = population_size
+        self.episodes_per_candidate = episodes_per_candidate
+        self.normalize_observations = normalize_observations
+        self.clip_obs = clip_obs
+        self.obs_norm_epsilon = 1e-8
+        self.max_episode_steps = max_episode_steps
+        self.backend = backend
+        self.n_workers = n_workers
+        self.backend_kwargs = {} if backend_kwargs is None else backend_kwargs
+        self.batched_forward = batched_forward
+        self.es = None  # type: ignore[assignment]  # built by _setup_model (or restored by load)
+        self.obs_rms: RunningMeanStd | None = None
+        self._episode_rng: np.random.Generator | None = None
+        self._backend: Backend | None = None
+
+    # ------------------------------------------------------------------ setup
+    def _validate(self) -> None:
+        check_spaces(self.observation_space, self.action_space)
+        e = self.episodes_per_candidate
+        if not isinstance(e, (int, np.integer)) or isinstance(e, bool) or e < 1:
+            raise bad_value("episodes_per_candidate", e, "use an integer >= 1")
+        m = self.max_episode_steps
+        if m is not None and (not isinstance(m, (int, np.integer)) or m < 1):
+            raise bad_value("max_episode_steps", m, "use an integer >= 1 or None")
+        if not (isinstance(self.clip_obs, (int, float)) and self.clip_obs > 0):
+            raise bad_value("clip_obs", self.clip_obs, "use a number > 0")
+        if self.batched_forward not in ("auto", "numpy", "torch"):
+            raise bad_value("batched_forward", self.batched_forward, "use 'auto', 'numpy' or 'torch'")
+        if self.n_workers is not None and (not isinstance(self.n_workers, int) or self.n_workers < 1):
+            raise bad_value("n_workers", self.n_workers, "use an integer >= 1 or None (all cores)")
+        if not callable(self.learning_rate):
+            lr = self.learning_rate
+            if not isinstance(lr, (int, float)) or isinstance(lr, bool) or not np.isfinite(lr) or lr < 0:
+                raise bad_value("learning_rate", lr, "use a finite number >= 0 or a schedule")
+        check_backend_kwargs(self.backend, self.backend_kwargs)
+
+    def _setup_model(self) -> None:
+        """Build the policy, the strategy (unless loaded) and the observation statistics."""
+        self._validate()
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+        )
+        self.policy = self.policy.to(self.device)
+        self.policy.set_training_mode(False)
+        self._forward_spec = spec_from_policy(self.policy)
+        if self.normalize_observations is None:
+            self.normalize_observations = not is_image_space(self.observation_space, check_channels=False)
+        if self.normalize_observations and self.obs_rms is None:
+            self.obs_rms = RunningMeanStd(shape=self.observation_space.shape)
+        if self.es is None:
+            seed = self.seed
+            if seed is None:
+                seed = int(np.random.SeedSequence().entropy % _SEED_BOUND)
+            strategy_ss, episode_ss = np.random.SeedSequence(seed).spawn(2)
+            strategy_seed = int(strategy_ss.generate_state(1, np.uint64)[0] >> np.uint64(1))
+            lr0 = float(self.lr_schedule(1.0))
+            self.es = self._make_strategy(self.policy.get_flat_params(), lr0, strategy_seed)
+            self._episode_rng = np.random.Generator(np.random.PCG64(episode_ss))
+
+    @abstractmethod
+    def _make_strategy(self, theta0: np.ndarray, learning_rate: float, seed: int) -> AskTellStrategy:
+        """Build the strategy that starts from the policy's parameters ``theta0``.
+
+        Args:
+            theta0: The initial policy parameters (float32, ``get_flat_params`` order).
+            learning_rate: The schedule's initial value (each generation sets the current one).
+            seed: Seed of the strategy's own random generator (derived from the model's seed).
+        """
+
+    def _excluded_save_params(self) -> list[str]:
+        return [
+            *super()._excluded_save_params(),
+            "_backend",
+            "_env_recipe",
+            "_forward_spec",
+        ]
+
+    # ------------------------------------------------------------------ parameters
+    def get_flat_params(self) -> np.ndarray:
+        """Return the policy parameters as one float32 vector (``parameters_to_vector`` order)."""
+        return self.policy.get_flat_params()
+
+    def set_flat_params(self, vec: np.ndarray) -> None:
+        """Set the policy (and the strategy's mean) from a flat vector in :meth:`get_flat_params` order."""
+        self.policy.set_flat_params(vec)
+        self.es.set_theta(self.policy.get_flat_params())
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | dict[str, Any],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        """Load policy parameters (SB3 semantics) and make them the strategy's mean."""
+        super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
+        if self.es is not None:
+            self.es.set_theta(self.policy.get_flat_params())
+
+    def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
+        """``clip((obs - mean) / sqrt(var + eps), -clip_obs, clip_obs)`` as float32, like VecNormalize.
+
+        The same numbers as ``VecNormalize.normalize_obs`` with these statistics, ``epsilon`` and
+        ``clip_obs`` (float64 arithmetic, float32 result), and as the training forward pass.
+        Returns ``obs`` unchanged when observation normalization is off.
+        """
+        if not self.normalize_observations or self.obs_rms is None:
+            return obs
+        rms = self.obs_rms
+        return np.clip(
+            (obs - rms.mean) / np.sqrt(rms.var + self.obs_norm_epsilon), -self.clip_obs, self.clip_obs
+        ).astype(np.float32)
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Return the policy's action for (normalized) observations; ES policies are deterministic."""
+        return self.policy.predict(self.normalize_obs(observation), state, episode_start, deterministic)
+
+    # ------------------------------------------------------------------ backend
+    def _settings(self) -> EvalSettings:
+        cap = self.max_episode_steps
+        if cap is None and self._env_recipe is not None:
+            cap = self._env_recipe.spec.max_episode_steps
+        return EvalSettings(
+            episodes_per_candidate=int(self.episodes_per_candidate),
+            normalize_obs=bool(self.normalize_observations),
+            clip_obs=float(self.clip_obs),
+            obs_norm_epsilon=float(self.obs_norm_epsilon),
+            max_episode_steps=cap,
+            collect_obs_stats=bool(self.normalize_observations),
+        )
+
+    def _setup(self) -> WorkerSetup:
+        return WorkerSetup(
+            recipe=self._env_recipe,
+            forward_spec=self._forward_spec,
+            forward_kind=self.batched_forward,
+            device=str(self.device),
+            settings=self._settings(),
+            population_size=self.population_size,
+        )
+
+    def resolved_backend(self) -> str:
+        """The backend name ``"auto"`` resolves to for this model's env."""
+        return resolve_backend(self.backend, self._setup(), self.n_workers)
+
+    def _make_backend(self) -> Backend:
+        return make_backend(
+            self.backend, self.es, self._setup(), self.n_workers, self.backend_kwargs, venv=self.env
+        )
+
+    def _get_backend(self) -> Backend:
+        if self._backend is None:
+            self._backend = self._make_backend()
+        elif self._backend.strategy is not self.es:
+            self._backend.sync(self.es)  # the model was given another optimiser object
+        return self._backend
+
+    def close(self) -> None:
+        """Stop worker processes and close the population's environments."""
+        if self._backend is not None:
+            self._backend.close()
+            self._backend = None
+
+    def set_env(self, env: GymEnv | str, force_reset: bool = True) -> None:
+        """Replace the environment (ids are accepted); the population lanes are rebuilt."""
+        recipe = recipe_for(env, self.vectorization_mode)
+        if isinstance(env, str):
+            env = gym.make(env)
+        super().set_env(env, force_reset=force_reset)
+        self.close()
+        self._env_recipe = recipe
+
+    # ------------------------------------------------------------------ learning
+    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
+        if isinstance(callback, list):
+            callback = CallbackList(callback)
+        if not isinstance(callback, BaseCallback):
+            callback = ConvertCallback(callback)
+        if progress_bar:
+            callback = CallbackList([callback, ESProgressBarCallback()])
+        callback.init_callback(self)
+        return callback
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        if self.env is None:
+            raise ConfigError(
+                "ESAlgo has no environment to learn on; pass env= to ESAlgo.load(...) or call "
+                "model.set_env(env) first"
+            )
+        if not isinstance(total_timesteps, (int, np.integer)) or total_timesteps < 0:
+            raise bad_value("total_timesteps", total_timesteps, "use an integer >= 0")
+        return super()._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+
+    def learn(
+        self: SelfPopulationAlgorithm,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int | None = 1,
+        tb_log_name: str = "ESAlgo",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfPopulationAlgorithm:
+        """Run generations until ``total_timesteps`` env steps have been used.
+
+        Args:
+            total_timesteps: Env-step budget (a lower bound: the last generation completes).
+            callback: SB3 callback(s); ``on_step`` runs once per generation and ``False`` stops
+                training (``EvalCallback``'s ``eval_freq`` therefore counts generations).
+            log_interval: Dump logs every this many generations (``None``: never).
+            tb_log_name: TensorBoard run name.
+            reset_num_timesteps: Reset the step counter (``False`` continues a previous run).
+            progress_bar: Show a tqdm/rich progress bar in env steps.
+
+        Returns:
+            The model.
+        """
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        callback.on_training_start(locals(), globals())
+        backend = self._get_backend()
+        iteration = 0
+        while self.num_timesteps < total_timesteps:
+            self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
+            callback.on_rollout_start()
+            result = self._run_generation(backend)
+            iteration += 1
+            # What SB3 callbacks read from ``locals``: one finished episode per candidate episode.
+            dones = np.ones(result.returns.size, dtype=bool)
+            infos = [
+                {"episode": {"r": float(r), "l": int(n)}}
+                for r, n in zip(result.returns.ravel(), result.lengths.ravel(), strict=True)
+            ]
+            callback.update_locals(locals())
+            if not callback.on_step():
+                break
+            callback.on_rollout_end()
+            if log_interval is not None and iteration % log_interval == 0:
+                self.dump_logs(iteration)
+        callback.on_training_end()
+        return self
+
+    def _run_generation(self, backend: Backend) -> PopulationResult:
+        """Run one generation on ``backend``, update the policy and statistics; return the rollouts."""
+        seeds = self._episode_rng.integers(0, _SEED_BOUND, size=int(self.episodes_per_candidate))
+        mean = var = None
+        if self.normalize_observations:
+            mean, var = self.obs_rms.mean.copy(), self.obs_rms.var.copy()
+        lr = float(self.lr_schedule(self._current_progress_remaining))
+        gen = backend.generation(EvalTask(seeds, mean, var), lr)
+        result, stats = gen.result, gen.stats
+        self.policy.set_flat_params(self.es.theta)
+        moments = result.obs_moments()
+        if moments is not None and self.obs_rms is not None:
+            self.obs_rms.update_from_moments(*moments)
+        self.num_timesteps += result.env_steps
+        self._n_updates += 1
+        self._episode_num += result.returns.size
+        now = time.time() - self.start_time / 1e9
+        self.ep_info_buffer.extend(
+            {"r": float(r), "l": int(n), "t": now}
+            for r, n in zip(result.returns.ravel(), result.lengths.ravel(), strict=True)
+        )
+        for key, value in (
+            ("train/learning_rate", lr), ("train/sigma", stats.sigma),
+            ("train/fitness_mean", stats.fitness_mean), ("train/fitness_std", stats.fitness_std),
+            ("train/fitness_max", stats.fitness_max), ("train/fitness_min", stats.fitness_min),
+            ("train/grad_norm", stats.grad_norm), ("train/step_norm", stats.step_norm),
+            ("train/param_norm", stats.theta_norm), ("train/update_ratio", stats.update_ratio),
+        ):
+            self.logger.record(key, value)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("rollout/generation_steps", result.env_steps)
+        self.logger.record("rollout/idle_lane_steps", result.idle_steps)
+        self.logger.record("time/eval_seconds", gen.eval_seconds)
+        self.logger.record("time/eval_cpu_seconds", result.cpu_seconds)
+        self.logger.record("time/update_seconds", gen.update_seconds)
+        return result
+
+    def dump_logs(self, iteration: int = 0) -> None:
+        """Write the logs (SB3 keys: ``rollout/ep_rew_mean``, ``time/fps``, ``train/...``)."""
+        time_elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
+        fps = int((self.num_timesteps - self._num_timesteps_at_start) / time_elapsed)
+        self.logger.record("time/iterations", iteration, exclude="tensorboard")
+        self.logger.record("time/generations", self._n_updates, exclude="tensorboard")
+        if self.ep_info_buffer:
+            self.logger.record("rollout/ep_rew_mean", safe_mean([ep["r"] for ep in self.ep_info_buffer]))
+            self.logger.record("rollout/ep_len_mean", safe_mean([ep["l"] for ep in self.ep_info_buffer]))
+        self.logger.record("time/fps", fps)
+        self.logger.record("time/time_elapsed", int(time_elapsed), exclude="tensorboard")
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        self.logger.dump(step=self.num_timesteps)
+
+    # ------------------------------------------------------------------ loading
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfPopulationAlgorithm],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | str | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfPopulationAlgorithm:
+        """Load a model saved with :meth:`save` (SB3 semantics; ``env`` may be an env id).
+
+        The loaded model holds the exact parameters, Adam moments, random generator states and
+        observation statistics, so ``learn(..., reset_num_timesteps=False)`` continues the run
+        bit-for-bit.
+        """
+        recipe = None
+        if env is not None:
+            mode = kwargs.get("vectorization_mode", "auto")
+            recipe = recipe_for(env, mode)
+            if isinstance(env, str):
+                env = gym.make(env)
+        model = super().load(
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
+        model._env_recipe = recipe
+        model._backend = None
+        return model
+
+
+__all__ = ["ESProgressBarCallback", "PopulationAlgorithm"]
