@@ -16,6 +16,7 @@ from es_bench.errors import EsBenchError
 from es_bench.protocols.execution.runner import plan_protocol, run_protocol
 from es_bench.protocols.results.formatting import text_table
 from es_bench.protocols.store import Store
+from es_bench.protocols.study.defaults import entry_settings, wrap_settings
 from es_bench.protocols.study.loader import load_protocol
 
 # The results modules (summary tables, report, leaderboard) import SciPy and matplotlib, about
@@ -53,24 +54,37 @@ def cmd_run(
     out: TextIO | None = None,
     executor: str | None = None,
     address: str | None = None,
+    only: list[str] | None = None,
 ) -> int:
     """``es-bench run``: run or resume a protocol, print the summary, write the report."""
     from es_bench.protocols.results.terminal import summary_table
 
     out = out or sys.stdout
     result = run_protocol(
-        protocol, out=out_dir, jobs=jobs, fresh=fresh, progress=not quiet, executor=executor, address=address
+        protocol,
+        out=out_dir,
+        jobs=jobs,
+        fresh=fresh,
+        progress=not quiet,
+        executor=executor,
+        address=address,
+        only=only,
     )
     print(summary_table(result.run_dir), file=out)
     with Store(result.run_dir) as store:
-        unfinished = [r for r in store.runs() if r.status != "finished"]
+        unfinished = [r for r in store.runs() if r.status != "finished" and (only is None or r.entry in only)]
     print(f"results: {result.run_dir / 'store.sqlite'}", file=out)
     report_ok = _write_report(result.run_dir, out) if report else True
     return 1 if unfinished or not report_ok else 0
 
 
 def cmd_validate(protocol: str, out: TextIO | None = None) -> int:
-    """``es-bench validate``: check a protocol and show what it expands to."""
+    """``es-bench validate``: check a protocol, show what it expands to and every learning setting.
+
+    Each entry is followed by its settings (:mod:`es_bench.protocols.study.defaults`): the
+    values the protocol gives as ``name=value``, the others marked with where they come from,
+    e.g. ``gamma=0.99 (SB3 default)``.
+    """
     out = out or sys.stdout
     loaded = load_protocol(protocol)
     specs, thresholds = plan_protocol(loaded)
@@ -79,10 +93,15 @@ def cmd_validate(protocol: str, out: TextIO | None = None) -> int:
     for name, entry in p.algorithms.items():
         n_points = len({s.grid_index for s in specs if s.entry == name})
         pre = f", pretrained from {entry.pretrain.source}" if entry.pretrain else ""
+        settings = entry_settings(p, name)
+        n_default = sum(s.is_default for s in settings)
         print(
-            f"  {name}: {entry.algo}{pre}, {n_points} grid point(s) x {len(p.seeds)} seed(s)",
+            f"  {name}: {entry.algo}{pre}, {n_points} grid point(s) x {len(p.seeds)} seed(s); "
+            f"{n_default} of {len(settings)} settings are defaults (marked)",
             file=out,
         )
+        for line in wrap_settings(settings, width=100, indent="    "):
+            print(line, file=out)
     thr = ", ".join(f"{f:g} -> {t:.2f}" for f, t in thresholds)
     print(f"  thresholds (fraction -> return): {thr}", file=out)
     return 0
@@ -92,10 +111,17 @@ def cmd_envs(out: TextIO | None = None) -> int:
     """``es-bench envs``: registered es_bench envs with their reference scores."""
     out = out or sys.stdout
     rows = [
-        (r.env_id, f"{r.random:.2f}", f"{r.optimal:.2f}", f"{r.random_source}; {r.optimal_source}")
+        (
+            r.env_id,
+            f"{r.random:.2f}",
+            f"{r.optimal:.2f}",
+            f"{r.trivial:.2f}",
+            f"{r.random_source}; {r.optimal_source}; {r.trivial_source}",
+        )
         for r in all_reference_scores()
     ]
-    print(text_table(("env id", "random", "optimal", "sources (random; optimal)"), rows), file=out)
+    header = ("env id", "random", "optimal", "trivial", "sources (random; optimal; trivial)")
+    print(text_table(header, rows), file=out)
     return 0
 
 

@@ -31,6 +31,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-report", action="store_true", help="skip the plots and markdown report")
     run.add_argument("--executor", choices=["local", "ray"], help="where runs run (default: executor.kind)")
     run.add_argument("--address", metavar="ADDR", help="Ray cluster (HOST:PORT); implies --executor ray")
+    run.add_argument(
+        "--only",
+        metavar="ENTRY[,ENTRY]",
+        help="run only these algorithm entries (the others stay pending in the store; fill it in stages)",
+    )
 
     validate = sub.add_parser("validate", help="check a protocol file and show its runs")
     validate.add_argument("protocol", metavar="PROTOCOL", help="protocol YAML file")
@@ -69,9 +74,10 @@ def main(argv: list[str] | None = None) -> int:
             if args.address is not None and args.executor == "local":
                 raise EsBenchError("--address: a Ray cluster address needs --executor ray")
             executor = "ray" if args.address is not None and args.executor is None else args.executor
+            only = None if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
             return commands.cmd_run(
                 args.protocol, args.out, args.jobs, args.fresh, args.quiet, not args.no_report,
-                executor=executor, address=args.address,
+                executor=executor, address=args.address, only=only,
             )
         if args.command == "validate":
             return commands.cmd_validate(args.protocol)

@@ -29,7 +29,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from es_bench.envs.scores import ReferenceScores, measured_random
+from es_bench.envs.scores import ReferenceScores, measured_random, measured_trivial
 from es_bench.errors import bad_value, missing_dependency
 
 HALF_CHEETAH_ID = "es_bench/HalfCheetah-v0"
@@ -174,13 +174,19 @@ _OPTIMAL_SOURCE = (
 
 
 def references() -> tuple[ReferenceScores, ...]:
-    """The reference scores of the MuJoCo tasks (collected by :mod:`es_bench.envs.reference`)."""
+    """The reference scores of the MuJoCo tasks (collected by :mod:`es_bench.envs.reference`).
+
+    The trivial policies (measured by ``scripts/measure_random_scores.py --trivial``):
+    HalfCheetah's is the zero action; Hopper's and Walker2d's hold the start pose, which earns
+    their alive bonus (1 per step) for as long as the body stays up.
+    """
     return tuple(
         ReferenceScores(
             task.env_id,
             *measured_random(task.env_id),
             task.optimal,
             _OPTIMAL_SOURCE.format(name=task.class_name.removesuffix("Env")),
+            *measured_trivial(task.env_id),
         )
         for task in TASKS.values()
     )

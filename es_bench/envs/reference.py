@@ -1,11 +1,15 @@
-"""Reference scores (``random`` and ``optimal`` returns, with sources) for every registered env.
+"""Reference scores (``random``, ``optimal`` and ``trivial`` returns, with sources) for every env.
 
-Protocols use them for "X% of optimal": ``threshold = random + X * (optimal - random)``.
+Protocols use them for "X% of optimal": ``threshold = random + X * (optimal - random)``
+(``threshold.definition: random_offset``, the default) or ``X * optimal`` (``definition:
+paper``); the tables mark a threshold at or below ``trivial``, the return of a policy that does
+not try (never flap, stand still, zero action).
 
 Each env module says what its reference scores are (a ``references()`` function); this module
 collects them, so the imports go one way: here -> env modules -> :mod:`es_bench.envs.scores`.
-The scores are built on first use (they read ``data/random_scores.json`` and compute the
-Flappy Bird optimum), not on import.
+The scores are built on first use (they read ``data/random_scores.json`` and
+``data/trivial_scores.json`` and compute the Flappy Bird optimum and never-flap return), not on
+import.
 """
 
 from __future__ import annotations
@@ -15,14 +19,23 @@ from functools import lru_cache
 from es_bench.envs import mujoco
 from es_bench.envs.atari import reference as atari_reference
 from es_bench.envs.flappy import reference as flappy_reference
-from es_bench.envs.scores import RANDOM_SCORES_FILE, ReferenceScores, canonical_id, measured_random
+from es_bench.envs.scores import (
+    RANDOM_SCORES_FILE,
+    TRIVIAL_SCORES_FILE,
+    ReferenceScores,
+    canonical_id,
+    measured_random,
+    measured_trivial,
+)
 from es_bench.errors import ConfigError
 
 __all__ = [
     "RANDOM_SCORES_FILE",
+    "TRIVIAL_SCORES_FILE",
     "ReferenceScores",
     "all_reference_scores",
     "measured_random",
+    "measured_trivial",
     "reference_scores",
     "threshold_return",
 ]

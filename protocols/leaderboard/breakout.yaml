@@ -47,5 +47,6 @@ algorithms:
       optimizer: sgd
       momentum: 0.0
 
-# es_dqn dropped at this budget: the paper makes no Breakout pretraining claim, and
-# ES on Breakout does not leave random play within 180 s here.
+# es_dqn dropped at this budget: ES on Breakout does not leave random play within 180 s here,
+# so there is nothing to transfer. (The paper does claim that ES pretraining gives minimal or
+# no improvement on Breakout; protocols/paper/breakout.yaml keeps its es_dqn entry.)

@@ -29,4 +29,4 @@ algorithms:
     vec_normalize: {norm_obs: true, norm_reward: false}
     policy_kwargs: {net_arch: [32, 32, 32, 32], activation_fn: Tanh}
 
-# es_ppo dropped at this budget: the paper shows ES-pretrained PPO on Hopper only.
+# es_ppo dropped at this budget: the paper shows ES-pretrained PPO curves for Hopper only.

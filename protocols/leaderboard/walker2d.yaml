@@ -8,6 +8,9 @@ name: lb-mujoco-walker2d
 description: Leaderboard budget (120 s of training per run) of protocols/paper/walker2d.yaml.
 env: {id: es_bench/Walker2d-v0}
 seeds: [0, 1, 2]
+# timesteps: not the paper's Walker2d budget (7,864,320, protocols/paper/walker2d.yaml) but
+# Hopper's 6,553,600, kept so that the committed store's run ids stay valid; it never binds:
+# every run stops at 120 s, below 510,000 env steps.
 budget: {timesteps: 6_553_600, seconds: 120}
 eval: {every_seconds: 12, episodes: 5, deterministic: true}
 threshold: {fractions: [0.1, 0.25, 0.5]}   # reference: env (optimal = the paper's max, 5000)
@@ -29,4 +32,5 @@ algorithms:
     vec_normalize: {norm_obs: true, norm_reward: false}
     policy_kwargs: {net_arch: [32, 32, 32, 32], activation_fn: Tanh}
 
-# es_ppo dropped at this budget: the paper shows ES-pretrained PPO on Hopper only.
+# es_ppo dropped at this budget: the paper shows ES-pretrained PPO curves for Hopper only
+# (its abstract also reports minimal or no improvement from ES pretraining on Walker).

@@ -1,6 +1,8 @@
 # The paper's Breakout study on pixels (appendix "Parameters" > "Breakout Training
-# Parameters"): DQN with a CNN vs ES with the same CNN (NatureCNN, about 850k parameters), and
-# ES-pretrained DQN. The RAM variant is protocols/paper/breakout_ram.yaml.
+# Parameters"): DQN with a CNN vs ES with the same CNN, and ES-pretrained DQN (the paper claims
+# ES pretraining gives minimal or no improvement on Breakout). The CNN is SB3's NatureCNN, as
+# in the original code: 1.69M parameters with the 4-action head (the paper says "approximately
+# 850,000"). The RAM variant is protocols/paper/breakout_ram.yaml.
 #
 # Choices where the paper is silent or its code disagrees:
 # - Env: es_bench/Breakout-v0 (ALE Breakout-v5 settings, sticky actions 0.25, frame skip 4
@@ -11,13 +13,14 @@
 # - Budget: not stated for DQN; ES ran 500 generations of 50 candidates x 5 episodes, about
 #   25M env steps at the scores ES reaches (~200 agent steps per game). DQN gets 10M env steps
 #   (the usual Atari budget), ES 25M.
-# - DQN: epsilon "decayed from 0.1 to 0.01 over time": over the first 10% (SB3's default
-#   fraction). learning_starts is not stated: SB3's Atari value 100k would be 1% of the budget;
+# - DQN: epsilon "decayed from 0.1 to 0.01 over time" (the paper; the original code ran
+#   1.0 -> 0.01): over the first 10% (SB3's default fraction). learning_starts is not stated: SB3's Atari value 100k would be 1% of the budget;
 #   we use 50k. The 100k-frame replay buffer stores 84x84x4 uint8 observations
 #   (optimize_memory_usage halves it to ~2.8 GB; it needs handle_timeout_termination: false).
 # - ES update: "reward-weighted average of perturbations, normalized by the population standard
 #   deviation" = z-scored fitness with plain gradient steps: fitness_shaping zscore,
-#   optimizer sgd without momentum. Antithetic ("symmetric") noise.
+#   optimizer sgd without momentum, as the original code ran it (population 50, sigma 0.2,
+#   lr 0.01, 5 episodes per candidate). Antithetic ("symmetric") noise.
 # - ES pretraining length: not stated; 2M ES env steps, charged, DQN then gets its 10M.
 # - Stalling: a deterministic policy that never presses FIRE after losing a life waits for the
 #   27,000-step time limit (no reward meanwhile). ES training episodes and evaluation episodes

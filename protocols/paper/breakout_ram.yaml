@@ -1,6 +1,7 @@
 # The paper's Breakout study on the 128-byte RAM observation: "a multilayer perceptron with two
-# hidden layers of 256 units each ... around 90,000 parameters" for DQN and ES alike. The
-# activation is not stated: ReLU (SB3 DQN's default). Everything else as in
+# hidden layers of 256 units each ... around 90,000 parameters" for DQN and ES alike (the
+# original code never passed these kwargs and ran SB3's default 64x64; we follow the paper's
+# text). The activation is not stated: ReLU (SB3 DQN's default). Everything else as in
 # protocols/paper/breakout.yaml (read its comments); es_bench/BreakoutRAM-v0 scales the bytes
 # to [0, 1] and ESAlgo additionally normalizes them with running statistics.
 name: paper-breakout-ram

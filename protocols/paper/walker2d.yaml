@@ -1,5 +1,6 @@
 # The paper's MuJoCo study on Walker2d (appendix "Parameters" > "Mujoco Training Parameters").
-# Walker2d is trained for 7,864,320 steps (Brax's SAC Walker2d configuration: reward scaling 5, batch 128, 32 updates per step, not applied to PPO).
+# Walker2d is trained for 7,864,320 steps (the paper; its other Walker2d values are Brax's SAC
+# configuration: reward scaling 5, batch 128, 32 updates per step, not applied to PPO).
 # Same choices as protocols/paper/mujoco.yaml (Hopper); its comments, repeated:
 #
 # Where the paper disagrees with itself, and what we chose:
@@ -11,14 +12,22 @@
 #   lr 3e-4, GAE 0.95, clip 0.2) and keep from the paper what is PPO-independent: the budget
 #   (7,864,320 env steps), 20 evaluation points, observation normalization, action repeat 1,
 #   and the policy network (4 hidden layers of 32 units). Reward scaling is not applied.
+#   The critic here has the actor's 4x32 layers (SB3 with a list net_arch). The original
+#   code ran Brax's PPO: 8192 envs, batch 1024, lr 3e-5, gamma 0.97, unroll 10, 32 minibatches
+#   x 8 updates, entropy 1e-3, reward scale 0.1, clip 0.3, policy 4x32 and value 5x256, swish.
 # - Activation: "non-linear" only; Tanh (SB3 PPO's and ESAlgo's default) for ES and the PPO
-#   actor alike (the paper's code gave PPO's actor a different activation than ES).
-# - ES hyperparameters: not stated; OpenAI-ES (Salimans et al. 2017) MuJoCo values:
-#   sigma 0.02, Adam with learning rate 0.01, population 40 (antithetic), observation
-#   normalization, one episode per candidate.
-# - Environment: Gymnasium's MuJoCo v5 Hopper (the paper used Brax's version).
-# - Pretraining: ES for 2M env steps, charged to the pretrained run, then PPO's full budget;
-#   the ES actor and observation statistics transfer, the critic stays fresh, log_std -1.
+#   actor alike (the original code trained ES with ReLU and gave PPO's actor swish).
+# - ES hyperparameters: not stated in the paper. The original code ran Brax's ES: population
+#   4096 (8192 envs, antithetic), sigma 0.01, learning rate 0.01 (Adam), Wierstra fitness
+#   shaping, ReLU, a stochastic tanh-Normal policy, observation normalization; one generation
+#   is 8192 episodes (up to 8.2M env steps, more than this whole budget). We use OpenAI-ES's
+#   (Salimans et al. 2017) MuJoCo values instead: sigma 0.02, Adam with learning rate 0.01,
+#   population 40 (antithetic), centered ranks, observation normalization, one episode per
+#   candidate.
+# - Environment: Gymnasium's MuJoCo v5 Walker2d (the paper used Brax's version).
+# - Pretraining: ES for 2M env steps (the original code: 50M), charged to the pretrained run,
+#   then PPO's full budget; the ES actor and observation statistics transfer, the critic stays
+#   fresh (as in the original code), log_std -1.
 # - Seeds: the paper used one fixed seed (1); 5 here.
 name: paper-mujoco-walker2d
 description: The paper's MuJoCo protocol on Walker2d, ES vs PPO vs ES->PPO, 7.86M env steps.

@@ -12,12 +12,21 @@ statistic is computable by hand:
                        9, 10, 11, 12           9 10 11 12      60 50 50 50       -  100 100 90
 
 plus one failed dqn run (seed 4). Thresholds: random 0, optimal 20 -> 25% = 5, 50% = 10.
+
+By default the store holds what a schema-1 run recorded. ``build``'s keywords add the conditions
+of schema 2 and friends: ``dirty`` (the session's git tree), ``cpu_ratios`` (training CPU seconds
+per second of a run, by ``(entry, grid_index, seed)``; 2.0 otherwise), ``record_conditions``
+(store ``cpu_wall_ratio``, ``load_average`` = 1.5 and, per threshold, ``prev_steps``),
+``trivial`` (the trivial return stored with every threshold), ``definition`` (the protocol's
+``threshold.definition``) and ``steps_scale`` (env steps per training second of an entry's runs,
+as a multiple of the default 1000).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 from es_bench.protocols.store import (
@@ -82,11 +91,27 @@ def _returns(k: int) -> list[float]:
     return [k * t / 100 for t in TIMES]
 
 
-def build(run_dir: Path, *, name: str = PROTOCOL["name"], env_id: str = "FlappyBird-v0") -> Path:
-    """Write the synthetic run directory and return it."""
+def build(
+    run_dir: Path,
+    *,
+    name: str = PROTOCOL["name"],
+    env_id: str = "FlappyBird-v0",
+    dirty: bool = False,
+    cpu_ratios: Mapping[tuple[str, int, int], float] | None = None,
+    record_conditions: bool = False,
+    trivial: float | None = None,
+    definition: str | None = None,
+    steps_scale: Mapping[str, float] | None = None,
+) -> Path:
+    """Write the synthetic run directory and return it (see the module docstring)."""
     protocol = json.loads(json.dumps(PROTOCOL))
     protocol["name"] = name
     protocol["env"]["id"] = env_id
+    if definition is not None:
+        protocol["threshold"]["definition"] = definition
+    provenance = json.loads(json.dumps(PROVENANCE))
+    provenance["git"]["dirty"] = dirty
+    cpu_ratios = cpu_ratios or {}
     with Store(run_dir, create=True) as store:
         store.init_protocol(
             name=name,
@@ -95,7 +120,7 @@ def build(run_dir: Path, *, name: str = PROTOCOL["name"], env_id: str = "FlappyB
             resolved=protocol,
             source_path="protocols/quick/tiny.yaml",
         )
-        session = store.begin_session(COMMAND, PROVENANCE)
+        session = store.begin_session(COMMAND, provenance)
         records = []
         for entry, algo, gi, gp, pre, slopes in GROUPS:
             for seed, k in zip(SEEDS, slopes, strict=True):
@@ -111,6 +136,8 @@ def build(run_dir: Path, *, name: str = PROTOCOL["name"], env_id: str = "FlappyB
             attempt = store.claim_run(rec.run_id, session)
             returns = _returns(k)
             pre_s = 20.0 if rec.pretrain_from else 0.0
+            cpu = cpu_ratios.get((rec.entry, rec.grid_index, rec.seed), 2.0)
+            per_second = int(1000 * (steps_scale or {}).get(rec.entry, 1.0))
             for i, (t, ret) in enumerate(zip(TIMES, returns, strict=True)):
                 phase = "pretrain" if rec.pretrain_from and t < pre_s else "train"
                 store.add_eval(
@@ -120,9 +147,9 @@ def build(run_dir: Path, *, name: str = PROTOCOL["name"], env_id: str = "FlappyB
                         rec.run_id,
                         i,
                         phase,
-                        1000 * t,
+                        per_second * t,
                         float(t),
-                        2.0 * t,
+                        cpu * t,
                         1.5 * t,
                         ret,
                         0.5,
@@ -135,25 +162,37 @@ def build(run_dir: Path, *, name: str = PROTOCOL["name"], env_id: str = "FlappyB
             for frac, value in FRACTIONS.items():
                 hit = next((i for i, r in enumerate(returns) if r >= value), None)
                 t = TIMES[hit] if hit is not None else TIMES[-1]
+                prev = per_second * TIMES[hit - 1] if record_conditions and hit else None
                 thresholds.append(
                     ThresholdRecord(
-                        rec.run_id, frac, value, hit is not None, float(t), 1000 * t, 2.0 * t, hit
+                        rec.run_id,
+                        frac,
+                        value,
+                        hit is not None,
+                        float(t),
+                        per_second * t,
+                        cpu * t,
+                        hit,
+                        prev,
+                        trivial,
                     )
                 )
             final = FinalMetrics(
                 rec.run_id,
                 returns[-1],
                 0.5,
-                100_000,
+                per_second * 100,
                 100.0,
-                200.0,
+                cpu * 100.0,
                 150.0,
-                int(1000 * pre_s),
+                int(per_second * pre_s),
                 pre_s,
                 sum(returns) / len(returns),
                 sum(returns) / len(returns),
                 len(TIMES),
                 "seconds",
+                cpu if record_conditions else None,
+                1.5 if record_conditions else None,
             )
             store.finish_run(rec.run_id, attempt, final, thresholds)
         attempt = store.claim_run(failed.run_id, session)

@@ -1,9 +1,9 @@
-"""Exact weight transfer from an :class:`~es_bench.algos.ESAlgo` policy into SB3 DQN and PPO.
+"""Weight transfer from an :class:`~es_bench.algos.ESAlgo` policy into SB3 DQN and PPO.
 
-The paper's own code copied only the hidden layers (leaving a random output head), never synced
-DQN's target network and gave PPO's actor a different activation than ES trained with. Here the
-transfer is a copy of the *whole* function the ES policy computes, so a freshly transferred model
-acts exactly like the ES policy:
+The paper's own code copied only the hidden layers into DQN (leaving a random output head), never
+synced DQN's target network and gave PPO's actor a different activation than ES trained with.
+By default (``mode="exact"``) the transfer here is a copy of the *whole* function the ES policy
+computes, so a freshly transferred model acts exactly like the ES policy:
 
 * :func:`es_to_dqn` copies the ES features extractor and MLP into ``dqn.q_net`` **and**
   ``dqn.q_net_target``; the greedy DQN action (argmax of the Q-values) is the ES action.
@@ -11,6 +11,10 @@ acts exactly like the ES policy:
   ``mlp_extractor.policy_net`` and ``action_net``) and sets ``log_std``; the critic
   (``mlp_extractor.value_net``, ``value_net`` and a separate ``vf_features_extractor``) keeps its
   fresh initialisation; the deterministic PPO action is the ES action.
+* ``mode="paper"`` reproduces the paper's code instead (:data:`TRANSFER_MODES`): for DQN the
+  hidden layers only go into ``q_net`` (fresh output layer from the DQN's own seed, target
+  network not synced); for PPO the actor is copied as in exact mode but its activation may
+  differ from the ES one.
 * :func:`transfer_policy_kwargs` returns the ``policy_kwargs`` that build a DQN or PPO with the
   ES architecture, so nobody hand-matches layer sizes.
 
@@ -36,6 +40,7 @@ the pretrained (epsilon-greedy) policy instead of SB3's random warm-up. See
 
 Every check runs before anything is copied: a mismatch raises
 :class:`~es_bench.errors.TransferError` naming the first mismatching layer with both shapes, and
+the target model is left as it was.
 
 Modules, one job each: :mod:`.source` (what the ES model exposes), :mod:`.checks` (checks of
 the target model and env, the error messages), :mod:`.layers` (layer matching, copy with
@@ -45,9 +50,11 @@ rollback), :mod:`.normalization` (ES statistics in a VecNormalize), :mod:`.polic
 
 from __future__ import annotations
 
+from es_bench.algos.transfer.checks import TRANSFER_MODES
 from es_bench.algos.transfer.dqn import (
     PRETRAINED_DQN_EPS,
     es_to_dqn,
+    fine_tune_dqn_defaults,
     prefill_replay_buffer,
     pretrained_dqn_kwargs,
 )
@@ -57,9 +64,11 @@ from es_bench.algos.transfer.ppo import es_to_ppo
 
 __all__ = [
     "PRETRAINED_DQN_EPS",
+    "TRANSFER_MODES",
     "es_to_dqn",
     "es_to_ppo",
     "es_vec_normalize",
+    "fine_tune_dqn_defaults",
     "prefill_replay_buffer",
     "pretrained_dqn_kwargs",
     "transfer_policy_kwargs",

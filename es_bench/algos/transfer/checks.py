@@ -16,7 +16,11 @@ from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecEnv
 
 from es_bench.algos.transfer.source import ESParts
-from es_bench.errors import TransferError
+from es_bench.errors import TransferError, bad_value
+
+#: What :func:`~es_bench.algos.transfer.es_to_dqn` and :func:`~es_bench.algos.transfer.es_to_ppo`
+#: can copy: ``"exact"`` (the whole ES function) or ``"paper"`` (what the paper's code did).
+TRANSFER_MODES: tuple[str, ...] = ("exact", "paper")
 
 
 def _fix_hint(algo: str) -> str:
@@ -33,6 +37,13 @@ def space_str(space: spaces.Space) -> str:
     if isinstance(space, spaces.Box):
         return f"Box(shape={space.shape}, dtype={space.dtype})"
     return str(space)
+
+
+def check_mode(mode: object) -> str:
+    """Return ``mode`` if it is one of :data:`TRANSFER_MODES`, else raise a ConfigError naming them."""
+    if not isinstance(mode, str) or mode not in TRANSFER_MODES:
+        raise bad_value("mode", mode, f"use one of {', '.join(repr(m) for m in TRANSFER_MODES)}")
+    return mode
 
 
 def check_target(algo: str, model: Any, cls: type[BaseAlgorithm], fn: str) -> None:
@@ -111,4 +122,13 @@ def resolve_env(algo: str, model: BaseAlgorithm, env: GymEnv | None) -> VecEnv |
     return venv
 
 
-__all__ = ["check_normalize_images", "check_spaces", "check_target", "fail", "resolve_env", "space_str"]
+__all__ = [
+    "TRANSFER_MODES",
+    "check_mode",
+    "check_normalize_images",
+    "check_spaces",
+    "check_target",
+    "fail",
+    "resolve_env",
+    "space_str",
+]

@@ -10,10 +10,17 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecNormalize
 
-from es_bench.algos.transfer.checks import check_normalize_images, check_spaces, check_target, resolve_env
+from es_bench.algos.transfer.checks import (
+    check_mode,
+    check_normalize_images,
+    check_spaces,
+    check_target,
+    resolve_env,
+)
 from es_bench.algos.transfer.layers import (
     compare_features_extractor,
     compare_layer_lists,
+    copy_layers,
     copy_with_rollback,
     reset_optimizer,
 )
@@ -36,21 +43,30 @@ def es_to_dqn(
     *,
     env: GymEnv | None = None,
     update_obs_stats: bool = False,
+    mode: str = "exact",
 ) -> VecNormalize | None:
-    """Copy the whole ES network into ``dqn.q_net`` and ``dqn.q_net_target``.
+    """Copy the ES network into the DQN: the whole of it (``mode="exact"``) or as the paper did.
 
-    The ES features extractor goes to ``q_net.features_extractor`` and the ES MLP (created by
-    SB3's ``create_mlp``, output layer included) to ``q_net.q_net``; the target network gets the
-    same weights, so TD targets start from the pretrained network too. Afterwards the greedy
-    action ``dqn.predict(obs, deterministic=True)`` equals ``es_model.predict(obs,
-    deterministic=True)`` on every observation the DQN sees (the ES outputs become the initial
-    Q-values; their scale is whatever ES learned). The optimizer's moments are cleared.
+    ``mode="exact"`` (default): the ES features extractor goes to ``q_net.features_extractor``
+    and the ES MLP (created by SB3's ``create_mlp``, output layer included) to ``q_net.q_net``;
+    the target network gets the same weights, so TD targets start from the pretrained network
+    too. Afterwards the greedy action ``dqn.predict(obs, deterministic=True)`` equals
+    ``es_model.predict(obs, deterministic=True)`` on every observation the DQN sees (the ES
+    outputs become the initial Q-values; their scale is whatever ES learned).
 
-    If the ES model normalises observations, the DQN's env is wrapped in a VecNormalize with a
-    copy of the ES statistics (an existing VecNormalize in that env gets them instead) and set
-    with ``dqn.set_env``; observations the DQN sees are then normalised exactly as ES normalised
-    them (so compare ``dqn.predict(vec_normalize.normalize_obs(raw_obs))`` with
-    ``es_model.predict(raw_obs)``). Wrap evaluation envs with :func:`es_vec_normalize`.
+    ``mode="paper"``: what the paper's original code did. Only the hidden layers (the features
+    extractor and every layer of the MLP before its last Linear layer) go into ``q_net``; the
+    output layer keeps the DQN's own fresh initialisation (drawn from the DQN's seed), and
+    ``q_net_target`` is not touched: it keeps the fresh network the DQN was built with until
+    its first target update (``target_update_interval``). The greedy actions are then not the
+    ES actions. Architecture checks are the same as in exact mode.
+
+    In both modes the optimizer's moments are cleared, and if the ES model normalises
+    observations, the DQN's env is wrapped in a VecNormalize with a copy of the ES statistics
+    (an existing VecNormalize in that env gets them instead) and set with ``dqn.set_env``;
+    observations the DQN sees are then normalised exactly as ES normalised them (so compare
+    ``dqn.predict(vec_normalize.normalize_obs(raw_obs))`` with ``es_model.predict(raw_obs)``).
+    Wrap evaluation envs with :func:`es_vec_normalize`.
 
     Args:
         es_model: The ESAlgo model to copy from (Discrete action space).
@@ -60,15 +76,19 @@ def es_to_dqn(
             the ES model normalises observations.
         update_obs_stats: Whether the VecNormalize keeps updating the statistics during DQN
             training (starting from the ES counts). ``False`` freezes them at the ES values.
+        mode: ``"exact"`` (whole network into ``q_net`` and ``q_net_target``) or ``"paper"``
+            (hidden layers into ``q_net`` only, fresh output layer, target net not synced).
 
     Returns:
         The VecNormalize carrying the ES statistics, or None if the ES model does not normalise
         observations.
 
     Raises:
+        ConfigError: ``mode`` is not ``"exact"`` or ``"paper"``.
         TransferError: Architecture, activation, observation/action space or env mismatch; the
             message names the first mismatching layer with both shapes. Nothing is copied then.
     """
+    check_mode(mode)
     check_target("DQN", dqn_model, DQN, "es_to_dqn")
     es = es_parts(es_model)
     check_spaces("DQN", dqn_model, es)
@@ -89,15 +109,46 @@ def es_to_dqn(
 
     features_state = es.features_extractor.state_dict()
     net_state = es.net.state_dict()
+    es_hidden = list(es.net)[:-1]
 
     def copy_all() -> None:
         for q_net in q_nets:
             q_net.features_extractor.load_state_dict(features_state)
             q_net.q_net.load_state_dict(net_state)
 
-    copy_with_rollback(dqn_model.policy, copy_all)
+    def copy_hidden() -> None:
+        q_net = dqn_model.q_net
+        q_net.features_extractor.load_state_dict(features_state)
+        copy_layers(list(q_net.q_net)[: len(es_hidden)], es_hidden)
+
+    copy_with_rollback(dqn_model.policy, copy_all if mode == "exact" else copy_hidden)
     reset_optimizer(dqn_model.policy.optimizer)
     return finish_env(dqn_model, es, venv, update_obs_stats)
+
+
+def fine_tune_dqn_defaults(exploration_eps: float = PRETRAINED_DQN_EPS) -> dict[str, Any]:
+    """The DQN arguments :func:`pretrained_dqn_kwargs` sets besides ``policy_kwargs``.
+
+    A constant epsilon ``exploration_eps`` (``exploration_initial_eps`` and
+    ``exploration_final_eps``) and ``learning_starts=0``, so the pretrained policy drives the
+    collected data from the first step.
+
+    Args:
+        exploration_eps: The constant exploration rate, in [0, 1].
+
+    Returns:
+        A new dict of DQN constructor arguments.
+
+    Raises:
+        ConfigError: ``exploration_eps`` is outside [0, 1].
+    """
+    if not 0.0 <= exploration_eps <= 1.0:
+        raise bad_value("exploration_eps", exploration_eps, "use a probability in [0, 1]")
+    return {
+        "exploration_initial_eps": exploration_eps,
+        "exploration_final_eps": exploration_eps,
+        "learning_starts": 0,
+    }
 
 
 def pretrained_dqn_kwargs(
@@ -129,13 +180,9 @@ def pretrained_dqn_kwargs(
     Raises:
         ConfigError: ``exploration_eps`` is outside [0, 1].
     """
-    if not 0.0 <= exploration_eps <= 1.0:
-        raise bad_value("exploration_eps", exploration_eps, "use a probability in [0, 1]")
     kwargs: dict[str, Any] = {
+        **fine_tune_dqn_defaults(exploration_eps),
         "policy_kwargs": transfer_policy_kwargs(es_model, "DQN"),
-        "exploration_initial_eps": exploration_eps,
-        "exploration_final_eps": exploration_eps,
-        "learning_starts": 0,
     }
     kwargs.update(dqn_kwargs)
     return kwargs
@@ -202,4 +249,10 @@ def prefill_replay_buffer(
     return n_iters * n_envs
 
 
-__all__ = ["PRETRAINED_DQN_EPS", "es_to_dqn", "prefill_replay_buffer", "pretrained_dqn_kwargs"]
+__all__ = [
+    "PRETRAINED_DQN_EPS",
+    "es_to_dqn",
+    "fine_tune_dqn_defaults",
+    "prefill_replay_buffer",
+    "pretrained_dqn_kwargs",
+]

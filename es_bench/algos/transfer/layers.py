@@ -58,15 +58,32 @@ def _leaves(module: nn.Module) -> list[tuple[str, nn.Module]]:
     return [(n, m) for n, m in module.named_modules() if not list(m.children())]
 
 
+def _is_activation(module: nn.Module | None) -> bool:
+    """A parameter-free layer between Linear layers (Tanh, ReLU, SiLU, ...)."""
+    return module is not None and not isinstance(module, nn.Linear) and not module.state_dict()
+
+
 def compare_layer_lists(
-    algo: str, prefix: str, targets: list[tuple[str, nn.Module]], sources: list[nn.Module]
+    algo: str,
+    prefix: str,
+    targets: list[tuple[str, nn.Module]],
+    sources: list[nn.Module],
+    *,
+    activations_may_differ: bool = False,
 ) -> None:
-    """Compare layers pairwise in order; a missing layer is named ``<prefix>.<index>``."""
+    """Compare layers pairwise in order; a missing layer is named ``<prefix>.<index>``.
+
+    With ``activations_may_differ``, two parameter-free layers at the same position match
+    whatever their type (the paper's code put ES weights into a PPO actor with another activation).
+    """
     n_target = sum(isinstance(m, nn.Linear) for _, m in targets)
     n_source = sum(isinstance(m, nn.Linear) for m in sources)
     for i in range(max(len(targets), len(sources))):
         name, target = targets[i] if i < len(targets) else (f"{prefix}.{i}", None)
-        what = layer_mismatch(algo, name, target, sources[i] if i < len(sources) else None)
+        source = sources[i] if i < len(sources) else None
+        if activations_may_differ and _is_activation(target) and _is_activation(source):
+            continue
+        what = layer_mismatch(algo, name, target, source)
         if what is not None:
             if n_target != n_source:
                 plural = "s" if n_target != 1 else ""
@@ -120,6 +137,13 @@ def copy_with_rollback(target: nn.Module, copy_fn: Callable[[], None]) -> None:
         raise
 
 
+def copy_layers(targets: list[nn.Module], sources: list[nn.Module]) -> None:
+    """Load each source layer's weights into the target layer at the same position."""
+    assert len(targets) == len(sources)
+    for target, source in zip(targets, sources, strict=True):
+        target.load_state_dict(source.state_dict())
+
+
 def reset_optimizer(optimizer: th.optim.Optimizer) -> None:
     """Drop optimizer moments that belonged to the overwritten weights."""
     optimizer.state.clear()
@@ -129,6 +153,7 @@ __all__ = [
     "compare_features_extractor",
     "compare_layer",
     "compare_layer_lists",
+    "copy_layers",
     "copy_with_rollback",
     "layer_mismatch",
     "reset_optimizer",

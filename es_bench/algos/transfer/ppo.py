@@ -13,6 +13,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from torch import nn
 
 from es_bench.algos.transfer.checks import (
+    check_mode,
     check_normalize_images,
     check_spaces,
     check_target,
@@ -41,6 +42,7 @@ def es_to_ppo(
     log_std_init: float | None = None,
     env: GymEnv | None = None,
     update_obs_stats: bool = False,
+    mode: str = "exact",
 ) -> VecNormalize | None:
     """Copy the ES network into PPO's actor; the critic stays freshly initialised.
 
@@ -60,6 +62,14 @@ def es_to_ppo(
     normalisation is carried as in :func:`es_to_dqn`; PPO reads it from the VecNormalize of its
     env. The optimizer's moments are cleared.
 
+    ``mode="paper"`` is what the paper's original code did for PPO: the same copy (the whole
+    actor, hidden layers and action head, and the observation statistics; the critic fresh), but
+    the PPO actor may use another activation function than the ES network (the paper's code
+    trained ES with one activation and built PPO's actor with another): activation layers at the
+    same positions match whatever their type, Linear layers must still match in shape. With the
+    same activation it is the exact transfer; with another, the PPO actions differ from the ES
+    actions. (The original code did not leave PPO's action head fresh, so neither does this.)
+
     Args:
         es_model: The ESAlgo model to copy from (Discrete or Box action space).
         ppo_model: A PPO built with ``policy_kwargs=transfer_policy_kwargs(es_model, "PPO")``
@@ -75,6 +85,8 @@ def es_to_ppo(
             training (starting from the ES counts, as PPO with VecNormalize usually does).
             ``False`` (default) freezes them at the ES values so the transferred function stays
             exactly the ES function.
+        mode: ``"exact"`` (activations must match: the same function) or ``"paper"`` (the actor's
+            activation may differ from the ES one, as in the paper's code).
 
     Returns:
         The VecNormalize carrying the ES statistics, or None if the ES model does not normalise
@@ -83,8 +95,10 @@ def es_to_ppo(
     Raises:
         TransferError: Architecture, activation, observation/action space or env mismatch; the
             message names the first mismatching layer with both shapes. Nothing is copied then.
-        ConfigError: ``log_std_init`` is not finite or is given for a Discrete action space.
+        ConfigError: ``log_std_init`` is not finite or is given for a Discrete action space, or
+            ``mode`` is not ``"exact"`` or ``"paper"``.
     """
+    check_mode(mode)
     check_target("PPO", ppo_model, PPO, "es_to_ppo")
     es = es_parts(es_model)
     policy = ppo_model.policy
@@ -114,6 +128,7 @@ def es_to_ppo(
         "mlp_extractor.policy_net",
         [(f"mlp_extractor.policy_net.{n}", m) for n, m in policy_net.named_children()],
         es_layers[:-1],
+        activations_may_differ=mode == "paper",
     )
     compare_layer("PPO", "action_net", policy.action_net, es_layers[-1])
     venv = resolve_env("PPO", ppo_model, env)

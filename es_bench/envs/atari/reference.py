@@ -12,9 +12,21 @@ _HUMAN_SOURCE = (
 )
 
 
+_TRIVIAL_SOURCE = (
+    "the uniform random policy, as measured for `random` (Breakout's do-nothing policy never "
+    "launches the ball and scores 0, below what pressing buttons at random earns)"
+)
+
+
 def references() -> tuple[ReferenceScores, ...]:
-    """The reference scores of both Breakout envs (collected by :mod:`es_bench.envs.reference`)."""
-    return tuple(
-        ReferenceScores(env_id, *measured_random(env_id), HUMAN_SCORE, _HUMAN_SOURCE)
-        for env_id in (BREAKOUT_ID, BREAKOUT_RAM_ID)
-    )
+    """The reference scores of both Breakout envs (collected by :mod:`es_bench.envs.reference`).
+
+    Breakout's trivial policy is the random one: its ``trivial`` is its ``random``.
+    """
+    out = []
+    for env_id in (BREAKOUT_ID, BREAKOUT_RAM_ID):
+        random, source = measured_random(env_id)
+        out.append(
+            ReferenceScores(env_id, random, source, HUMAN_SCORE, _HUMAN_SOURCE, random, _TRIVIAL_SOURCE)
+        )
+    return tuple(out)

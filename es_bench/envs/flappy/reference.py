@@ -1,4 +1,4 @@
-"""The optimal return of FlappyBird-v0, computed from the rules, and its reference scores.
+"""The optimal and never-flap returns of FlappyBird-v0, computed from the rules, and its reference scores.
 
 Pipes move at a constant 4 px per frame whatever the bird does, so the pipes that reach the
 bird in each step of the episode are the same for every seed. A bird that survives every step
@@ -12,6 +12,10 @@ scored, i.e.
 :func:`optimal_return` finds the pipes of each step by running the engine with an invincible
 bird; the tests check that the perfect player of :mod:`es_bench.envs.flappy.planner` reaches
 exactly this return in the real env on seeds where surviving is possible.
+
+The trivial policy of Flappy Bird never flaps: the bird falls from its start and hits the ground
+before the first pipe reaches it, whatever the seed, so :func:`never_flap_return` is exact too
+(``paper`` scheme: 8 steps of +0.1, then -1 on the ninth).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from gymnasium.utils import seeding
 from es_bench.envs.flappy import constants as C
 from es_bench.envs.flappy.engine import FlappyEngine
 from es_bench.envs.flappy.rules import step_reward
+from es_bench.envs.flappy.scalar_engine import ScalarFlappyEngine
 from es_bench.envs.flappy.tables import MAX_VECTOR_FRAME_SKIP
 from es_bench.envs.scores import ReferenceScores, measured_random
 
@@ -71,6 +76,35 @@ def optimal_return(
     return round(total, 6)
 
 
+def never_flap_return(
+    max_episode_steps: int = C.MAX_EPISODE_STEPS,
+    frame_skip: int = C.FRAME_SKIP,
+    reward_scheme: str = "paper",
+) -> float:
+    """The return of the policy that never flaps (the trivial policy of FlappyBird-v0).
+
+    Played by the scalar engine until the bird dies (or the cap); the tests check it is the
+    same in the registered env on every seed tried.
+
+    Args:
+        max_episode_steps: The episode cap in agent steps (registered: 1000).
+        frame_skip: Frames per agent step (default 4).
+        reward_scheme: ``"paper"`` or ``"original"``.
+
+    Returns:
+        The episode's return, rounded to 6 decimals.
+    """
+    engine = ScalarFlappyEngine(frame_skip=frame_skip, reward_scheme=reward_scheme)
+    engine.reset(seeding.np_random(0)[0])
+    total = 0.0
+    for _ in range(max_episode_steps):
+        reward, died = engine.step(False)
+        total += reward
+        if died:
+            break
+    return round(total, 6)
+
+
 def references() -> tuple[ReferenceScores, ...]:
     """The reference scores of FlappyBird-v0 (collected by :mod:`es_bench.envs.reference`)."""
     random, random_source = measured_random(FLAPPY_ID)
@@ -83,5 +117,10 @@ def references() -> tuple[ReferenceScores, ...]:
             f"computed: survive all {C.MAX_EPISODE_STEPS} steps (0.1 each) and pass all "
             f"{pipes_within()} pipes in {C.MAX_EPISODE_STEPS * C.FRAME_SKIP} frames "
             "(es_bench.envs.flappy.reference.optimal_return)"
+        ),
+        trivial=never_flap_return(),
+        trivial_source=(
+            "computed: never flap; the bird falls to the ground before the first pipe on every "
+            "seed (es_bench.envs.flappy.reference.never_flap_return)"
         ),
     ),)

@@ -9,11 +9,13 @@ the policy only.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from es_bench.protocols.study.schema import GEOMETRIC_RATIO
 
 _EVAL_SEED_TAG = 0xE5A1
 
@@ -108,28 +110,104 @@ class PolicyEvaluator:
 
 
 class EvalTimer:
-    """Decides when an evaluation is due: every N env steps or every T training seconds.
+    """Decides when an evaluation is due: every N env steps or T seconds, or geometrically.
+
+    The geometric schedule's due points are ``first_steps``, then each the previous one times
+    ``ratio`` rounded to whole steps (at least one step more), with the gap capped at
+    ``max_gap_steps``: ``next = max(p + 1, min(round(p * ratio), p + max_gap_steps))``.
 
     Missed points are not made up: after a long generation (ES) that jumps past several
-    points, one evaluation is done and the next point is the next multiple.
+    points, one evaluation is done and the next point is the first one after it. An evaluation
+    therefore happens at the first callback at or after a due point, and the gap between two
+    evaluations is at most the schedule's gap plus one callback interval (one generation for
+    ESAlgo, one vector step for SB3 algorithms).
+
+    Args:
+        every_steps: Evaluate every this many env steps.
+        every_seconds: Evaluate every this many training seconds.
+        first_steps: The geometric schedule's first due point (env steps).
+        ratio: The geometric schedule's ratio (> 1; default 1.25).
+        max_gap_steps: The geometric schedule's largest gap (None: uncapped).
+
+    Raises:
+        ValueError: Unless exactly one of ``every_steps``, ``every_seconds``, ``first_steps``
+            is given, or if ``ratio`` is not > 1.
     """
 
-    def __init__(self, every_steps: int | None = None, every_seconds: float | None = None) -> None:
-        if (every_steps is None) == (every_seconds is None):
-            raise ValueError("give exactly one of every_steps and every_seconds")
+    def __init__(
+        self,
+        every_steps: int | None = None,
+        every_seconds: float | None = None,
+        *,
+        first_steps: int | None = None,
+        ratio: float | None = None,
+        max_gap_steps: int | None = None,
+    ) -> None:
+        if sum(x is not None for x in (every_steps, every_seconds, first_steps)) != 1:
+            raise ValueError("give exactly one of every_steps, every_seconds and first_steps")
+        if first_steps is None and (ratio is not None or max_gap_steps is not None):
+            raise ValueError("ratio and max_gap_steps belong to the geometric schedule (first_steps)")
+        ratio = GEOMETRIC_RATIO if ratio is None else float(ratio)
+        if first_steps is not None and not (ratio > 1.0 and math.isfinite(ratio)):
+            raise ValueError(f"ratio must be a finite number > 1, got {ratio}")
         self.every_steps = every_steps
         self.every_seconds = every_seconds
-        self._next = float(every_steps or every_seconds)  # type: ignore[arg-type]
+        self.first_steps = first_steps
+        self.ratio = ratio
+        self.max_gap_steps = max_gap_steps
+        if first_steps is not None:
+            self._next = float(first_steps)
+        else:
+            self._next = float(every_steps or every_seconds)  # type: ignore[arg-type]
+
+    @classmethod
+    def from_schedule(cls, schedule: Mapping[str, Any]) -> EvalTimer:
+        """The timer of a protocol's ``eval`` mapping (a run's resolved ``eval`` config)."""
+        return cls(
+            schedule.get("every_steps"),
+            schedule.get("every_seconds"),
+            first_steps=schedule.get("first_steps"),
+            ratio=schedule.get("ratio"),
+            max_gap_steps=schedule.get("max_gap_steps"),
+        )
+
+    @property
+    def next_due(self) -> float:
+        """The next due point (env steps, or training seconds for ``every_seconds``)."""
+        return self._next
 
     def due(self, steps: int, seconds: float) -> bool:
         """Whether an evaluation is due at this point of training."""
         return self._value(steps, seconds) >= self._next
 
     def mark(self, steps: int, seconds: float) -> None:
-        """Record that an evaluation happened here; the next is at the next multiple."""
-        every = float(self.every_steps or self.every_seconds)  # type: ignore[arg-type]
+        """Record that an evaluation happened here; the next is the first due point after it."""
         value = self._value(steps, seconds)
+        if self.first_steps is not None:
+            self._next = float(self.geometric_after(int(value)))
+            return
+        every = float(self.every_steps or self.every_seconds)  # type: ignore[arg-type]
         self._next = (math.floor(value / every) + 1) * every
 
+    def geometric_after(self, steps: int) -> int:
+        """The first due point of the geometric schedule strictly after ``steps``."""
+        p = int(self.first_steps)  # type: ignore[arg-type]
+        gap_cap = self.max_gap_steps
+        while p <= steps:
+            nxt = max(p + 1, round(p * self.ratio))
+            if gap_cap is not None and nxt - p >= gap_cap:  # the linear tail: jump straight there
+                return p + (math.floor((steps - p) / gap_cap) + 1) * gap_cap
+            p = nxt
+        return p
+
+    def due_points(self, limit: int) -> list[int]:
+        """The geometric schedule's due points up to ``limit`` env steps (for docs and tests)."""
+        points: list[int] = []
+        p = self.geometric_after(-1)
+        while p <= limit:
+            points.append(p)
+            p = self.geometric_after(p)
+        return points
+
     def _value(self, steps: int, seconds: float) -> float:
-        return float(steps) if self.every_steps is not None else seconds
+        return float(steps) if self.every_seconds is None else seconds

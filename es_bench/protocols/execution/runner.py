@@ -21,7 +21,7 @@ import os
 import shlex
 import shutil
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +32,7 @@ from es_bench.protocols.execution.executors import make_executor
 from es_bench.protocols.execution.progress import ProgressDisplay
 from es_bench.protocols.execution.single_run import RunOutcome
 from es_bench.protocols.store import RunRecord, Store, remove_store
+from es_bench.protocols.study.defaults import settings_json
 from es_bench.protocols.study.loader import LoadedProtocol, load_protocol
 from es_bench.protocols.study.plan import (
     RunSpec,
@@ -43,6 +44,9 @@ from es_bench.protocols.study.plan import (
 
 DEFAULT_RUNS_DIR = "runs"
 LOCK_FILENAME = ".lock"
+#: Key of the stored resolved protocol (``Store.protocol_config()``) that holds every learning
+#: setting of every entry and where it came from (:func:`~es_bench.protocols.study.defaults.settings_json`).
+RESOLVED_DEFAULTS_KEY = "resolved_defaults"
 
 
 @dataclass
@@ -125,6 +129,19 @@ def _record(spec: RunSpec) -> RunRecord:
     )
 
 
+def _selected_entries(entries: Sequence[str], only: Sequence[str] | None) -> set[str]:
+    """The entries to run: all, or those named in ``only`` (each must be an entry)."""
+    if only is None:
+        return set(entries)
+    unknown = [name for name in only if name not in entries]
+    if unknown or not only:
+        raise ConfigError(
+            f"--only names no algorithm entry of this protocol: got {', '.join(unknown) or 'nothing'}; "
+            f"its entries are {', '.join(entries)}"
+        )
+    return set(only)
+
+
 def run_protocol(
     path: str | Path,
     *,
@@ -135,6 +152,7 @@ def run_protocol(
     command: str | None = None,
     executor: str | None = None,
     address: str | None = None,
+    only: Sequence[str] | None = None,
 ) -> RunResult:
     """Run (or resume) a protocol.
 
@@ -147,6 +165,9 @@ def run_protocol(
         command: The command line to record (default: ``sys.argv``).
         executor: ``"local"`` or ``"ray"`` (default: the protocol's ``executor.kind``).
         address: Ray cluster address (default: the protocol's ``executor.address``).
+        only: Run only these algorithm entries (every run is still registered, so the store
+            and its report show the others as pending, and a later call without ``only`` runs
+            them): a long study can fill one store in stages.
 
     Returns:
         What was run.
@@ -158,6 +179,7 @@ def run_protocol(
     loaded = load_protocol(path)
     p = loaded.protocol
     specs, thresholds = plan_protocol(loaded)
+    selected = _selected_entries(p.algorithms, only)
     run_dir = Path(out) if out is not None else default_run_dir(p.name)
     n_jobs = jobs or p.executor.jobs
     kind = executor or p.executor.kind
@@ -172,20 +194,28 @@ def run_protocol(
                 name=p.name,
                 protocol_hash=protocol_hash(p, thresholds),
                 yaml_text=loaded.text,
-                resolved={**p.model_dump(by_alias=True), "resolved_thresholds": thresholds},
+                # the settings listing sits beside the protocol: it is in no hash, no run id
+                resolved={
+                    **p.model_dump(by_alias=True),
+                    "resolved_thresholds": thresholds,
+                    RESOLVED_DEFAULTS_KEY: settings_json(p),
+                },
                 source_path=str(path),
             )
             (run_dir / "protocol.yaml").write_text(loaded.text, encoding="utf-8")
             store.register_runs(_record(s) for s in specs)
             finished = {r.run_id for r in store.runs(status="finished")}
-            todo = [s for s in execution_order(specs) if s.run_id not in finished]
+            todo = [
+                s for s in execution_order(specs) if s.run_id not in finished and s.entry in selected
+            ]
             session = store.begin_session(
                 command or shlex.join(["es-bench", *sys.argv[1:]]),
                 provenance.collect(threads_per_run=p.executor.threads_per_run, jobs=n_jobs),
             )
-            result = RunResult(run_dir, len(specs), len(specs) - len(todo))
+            n_selected = sum(s.entry in selected for s in specs)
+            result = RunResult(run_dir, n_selected, n_selected - len(todo))
             runs = make_executor(kind, n_jobs, p.executor.threads_per_run, address or p.executor.address)
-            display = ProgressDisplay(len(specs), result.skipped, enabled=progress)
+            display = ProgressDisplay(n_selected, result.skipped, enabled=progress)
             with display:
                 for outcome in runs.run(todo, run_dir, session, display.on_event):
                     result.outcomes.append(outcome)

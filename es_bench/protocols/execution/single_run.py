@@ -8,18 +8,20 @@ The flow of a run (``execute_run``):
    phase ``pretrain``), build the target model with transfer-compatible policy kwargs, copy the
    ES network in, and evaluate it: its curve goes on from the ES cost, not from t=0;
 4. train (``model.learn``) for what is left of the budget, evaluating on schedule;
-5. evaluate at the end, compute the metrics and write final row + thresholds + ``finished``
-   in one transaction.
+5. evaluate at the end, compute the metrics (with the conditions the run had: its CPU/wall
+   ratio and the machine's load average, and for each crossing the evaluation before it) and
+   write final row + thresholds + ``finished`` in one transaction.
 
 A failure marks the run ``failed`` (with the error) and the next ``es-bench run`` retries it.
 """
 
 from __future__ import annotations
 
+import os
 import time
 import traceback
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -72,9 +74,17 @@ class _Recorder:
     progress: ProgressFn | None
     points: list[CurvePoint] = field(default_factory=list)
     last_progress: float = 0.0
+    load_readings: list[float] = field(default_factory=list)
+
+    def read_load(self) -> None:
+        """Note the machine's 1-minute load average (at the start, each evaluation, the end)."""
+        load = load_average()
+        if load is not None:
+            self.load_readings.append(load)
 
     def evaluate(self, model: Any, phase: str, steps: int, obs_transform: Any = None) -> None:
         seconds, cpu = self.clock.seconds(), self.clock.cpu_seconds()
+        self.read_load()
         with self.clock.paused():
             result = self.evaluator.evaluate(model, obs_transform)
         point = CurvePoint(
@@ -156,6 +166,46 @@ def _make_callback(
     return ProtocolCallback()
 
 
+def load_average() -> float | None:
+    """The machine's 1-minute load average (``os.getloadavg``), None where unavailable."""
+    try:
+        return float(os.getloadavg()[0])
+    except (AttributeError, OSError):
+        return None
+
+
+def cpu_wall_ratio(cpu_seconds: float, seconds: float) -> float | None:
+    """Training CPU seconds per training wall-clock second (None for a zero-length run).
+
+    With one thread, below 0.9 means the run did not get a core to itself (other runs, other
+    programs); with worker processes it can be above 1.
+    """
+    return cpu_seconds / seconds if seconds > 0 else None
+
+
+def crossing_records(
+    records: Sequence[ThresholdRecord], curve: Sequence[CurvePoint], trivial_return: float | None
+) -> list[ThresholdRecord]:
+    """Threshold records with where each crossing was bracketed and the trivial return.
+
+    Args:
+        records: The run's time-to-threshold records (``metrics.thresholds_from_curve``).
+        curve: The run's evaluations, in order (``eval_index`` = position).
+        trivial_return: The env's trivial-policy return, or None.
+
+    Returns:
+        The records with ``prev_steps`` (env steps of the evaluation before the crossing; None
+        if censored or reached at the first evaluation) and ``trivial_return`` filled in.
+    """
+    out = []
+    for t in records:
+        prev = None
+        if t.reached and t.eval_index is not None and t.eval_index > 0:
+            prev = int(curve[t.eval_index - 1].timesteps)
+        out.append(replace(t, prev_steps=prev, trivial_return=trivial_return))
+    return out
+
+
 def _obs_transform_of(model: Any) -> Any:
     """``VecNormalize.normalize_obs`` of an SB3 model's training env, if it has one."""
     get = getattr(model, "get_vec_normalize_env", None)
@@ -164,9 +214,15 @@ def _obs_transform_of(model: Any) -> Any:
 
 
 def _train_env(env_id: str, env_kwargs: dict[str, Any], n_envs: int, seed: int, vec_norm: Any):
-    from stable_baselines3.common.env_util import make_vec_env
+    """The SB3 training VecEnv: ``make_sb3_vec_env`` (native vector env where exact), VecNormalize'd if asked.
 
-    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
+    On an env of ``es_bench.envs.sb3_vec_env.EXACT_NATIVE_ENV_IDS`` (FlappyBird-v0) all sub-envs
+    step in one NumPy call, with bit for bit the results of SB3's ``make_vec_env``, which every
+    other env gets.
+    """
+    from es_bench.envs.sb3_vec_env import make_sb3_vec_env  # imports SB3: built lazily
+
+    venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
     if vec_norm is not None:
         from stable_baselines3.common.vec_env import VecNormalize
 
@@ -188,7 +244,9 @@ def build_model(
     """Build an (untrained) model.
 
     ESAlgo gets the env id (or a ``gym.make`` env when there are env kwargs) and builds its
-    population's vector env itself; SB3 algorithms get a seeded ``make_vec_env`` VecEnv,
+    population's vector env itself; SB3 algorithms get a seeded VecEnv
+    (:func:`es_bench.envs.sb3_vec_env.make_sb3_vec_env`: the env's native vector env in one NumPy
+    call where it matches the scalar env bit for bit, else ``make_vec_env``'s DummyVecEnv),
     wrapped in VecNormalize if asked.
 
     Args:
@@ -276,7 +334,11 @@ def _transfer(spec: RunSpec, pre: PretrainSpec, es: Any) -> tuple[Any, int]:
     func(es, model, **pre.transfer)
     prefill = 0
     if pre.prefill_steps:
-        prefill = int(transfer.prefill_replay_buffer(model, pre.prefill_steps, seed=spec.seed))
+        prefill = int(
+            transfer.prefill_replay_buffer(
+                model, pre.prefill_steps, epsilon=pre.prefill_epsilon, seed=spec.seed
+            )
+        )
     return model, prefill
 
 
@@ -319,6 +381,7 @@ def train_run(spec: RunSpec, recorder: _Recorder) -> tuple[Any, FinalMetrics]:
         recorder.evaluate(model, "train", steps, _obs_transform_of(model))
     last = recorder.points[-1]
     curve = recorder.points
+    recorder.read_load()
     final = FinalMetrics(
         run_id=spec.run_id,
         final_return_mean=last.return_mean,
@@ -333,6 +396,8 @@ def train_run(spec: RunSpec, recorder: _Recorder) -> tuple[Any, FinalMetrics]:
         auc_seconds=metrics.normalized_auc([p.seconds for p in curve], [p.return_mean for p in curve]),
         n_evals=len(curve),
         stop_reason=reason,
+        cpu_wall_ratio=cpu_wall_ratio(last.cpu_seconds, last.seconds),
+        load_average=max(recorder.load_readings, default=None),
     )
     return model, final
 
@@ -346,6 +411,8 @@ def _warm_imports(spec: RunSpec) -> None:
     import stable_baselines3.common.env_util
     import stable_baselines3.common.vec_env  # noqa: F401
     import torch._dynamo  # noqa: F401
+
+    import es_bench.envs.sb3_vec_env
 
     algos.resolve_algorithm(spec.algo)
     if spec.pretrain is not None:
@@ -432,15 +499,20 @@ def execute_run(
                 attempt,
                 clock,
                 evaluator,
-                EvalTimer(ev["every_steps"], ev["every_seconds"]),
+                EvalTimer.from_schedule(ev),
                 progress,
             )
+            recorder.read_load()
             model, final = train_run(spec, recorder)
             if spec.save_models:
                 models = Path(run_dir) / "models"
                 models.mkdir(parents=True, exist_ok=True)
                 model.save(models / f"{spec.run_id}.zip")
-            thresholds = metrics.thresholds_from_curve(spec.run_id, recorder.points, spec.thresholds)
+            thresholds = crossing_records(
+                metrics.thresholds_from_curve(spec.run_id, recorder.points, spec.thresholds),
+                recorder.points,
+                spec.trivial_return,
+            )
             store.finish_run(spec.run_id, attempt, final, thresholds)
             return RunOutcome(
                 spec.run_id,

@@ -2,8 +2,12 @@
 
 :func:`write_leaderboards` reads each run directory's store and writes, for every env, a
 markdown table ``OUT/<env>.md`` (one row per algorithm configuration and run directory, ranked
-by median time-to-25%, censored runs counted) with the provenance of each row and the command
-that reproduces it, plus the learning-curve PNGs under ``OUT/<env>/``. It also writes
+by median env steps to 25%, then median training seconds, censored runs counted) with the
+training and CPU seconds at the crossing beside the steps, the threshold (its value, its
+definition, ``⚠ ≤ trivial`` where a trivial policy reaches it), the crossings' resolution (when
+the store recorded it), the conditions (``⚠ dirty tree``, ``⚠ contended``; see
+:mod:`.conditions`), the provenance of each row and the command that reproduces it, plus the
+learning-curve PNGs under ``OUT/<env>/``. It also writes
 ``OUT/sources.txt``, the run directories it was made from, so a test can regenerate the shipped
 leaderboards and compare them byte for byte.
 
@@ -19,21 +23,21 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
+from es_bench.protocols.results import conditions
 from es_bench.protocols.results.formatting import format_fraction, format_number, markdown_table
 from es_bench.protocols.results.loading import Results, budget_text, load_results
 from es_bench.protocols.results.report import write_learning_curve_plots
 from es_bench.protocols.results.summary import (
-    N_RESAMPLES,
+    HORIZON_NOTE,
+    IQM_NOTE,
     GroupSummary,
-    headline_cells,
-    headline_columns,
     summarize,
 )
 
 __all__ = ["LEADERBOARD_FRACTION", "SOURCES_FILENAME", "env_slug", "write_leaderboards"]
 
 LEADERBOARD_FRACTION = 0.25
-"""The threshold the leaderboards rank by: 25% of the way from random to optimal."""
+"""The threshold the leaderboards rank by: 25% of optimal (by each protocol's definition)."""
 
 SOURCES_FILENAME = "sources.txt"
 """File in the output folder listing the run directories the leaderboards were made from."""
@@ -52,12 +56,14 @@ def env_slug(env_id: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "-", env_id).strip("-") or "env"
 
 
-def _rank_key(result: Results, s: GroupSummary) -> tuple[float, float, str, str, str]:
-    """Fastest median time-to-25% first (not reached last), then higher final IQM, then names."""
+def _rank_key(result: Results, s: GroupSummary) -> tuple[float, float, float, str, str, str]:
+    """Fewest median env steps to 25% first (not reached last), then seconds, final IQM, names."""
     t = s.thresholds.get(LEADERBOARD_FRACTION)
+    steps = t.steps.median if t is not None and t.steps.n_total else math.inf
     seconds = t.seconds.median if t is not None and t.seconds.n_total else math.inf
     final = s.final_return.value
     return (
+        steps,
         seconds,
         -final if math.isfinite(final) else math.inf,
         s.group.label,
@@ -66,7 +72,36 @@ def _rank_key(result: Results, s: GroupSummary) -> tuple[float, float, str, str,
     )
 
 
-def _rows(results: Sequence[Results]) -> list[list[str]]:
+def _time_cells(s: GroupSummary) -> list[str]:
+    """Median env steps, training seconds and CPU seconds to the leaderboard threshold."""
+    t = s.thresholds.get(LEADERBOARD_FRACTION)
+    if t is None:
+        return ["not measured"] * 3
+    return [t.steps.format(), t.seconds.format(), t.cpu_seconds.format()]
+
+
+def _threshold_cell(result: Results, s: GroupSummary) -> str:
+    """The threshold return, its definition, and ``⚠ ≤ trivial X`` where a trivial policy reaches it."""
+    value = result.threshold_values.get(LEADERBOARD_FRACTION)
+    if value is None:
+        return "not measured"
+    definition = conditions.threshold_definition(result.protocol).replace("_", "-")
+    mark = conditions.trivial_text(value, conditions.trivial_return(s.group.runs, LEADERBOARD_FRACTION))
+    return " ".join(part for part in (f"≥ {format_number(value)} ({definition})", mark) if part)
+
+
+def _conditions_cell(result: Results, s: GroupSummary) -> str:
+    """``⚠ dirty tree``, ``⚠ contended [n/N runs]`` or ``ok``."""
+    marks = []
+    if conditions.dirty_sessions(result):
+        marks.append("⚠ dirty tree")
+    contended = conditions.contended_runs([s.group])
+    if contended:
+        marks.append(f"⚠ contended [{len(contended)}/{len(s.group.runs)} runs]")
+    return "; ".join(marks) or "ok"
+
+
+def _rows(results: Sequence[Results], with_resolution: bool) -> list[list[str]]:
     """The ranked table rows of one env."""
     ranked = []
     for result in results:
@@ -79,6 +114,9 @@ def _rows(results: Sequence[Results]) -> list[list[str]]:
     rows = []
     for rank, (result, s) in enumerate(ranked, start=1):
         provs = result.provenance or [{"es_bench": "?", "commit": "?", "hardware": "?"}]
+        resolution = []
+        if with_resolution:
+            resolution = [conditions.resolution_text(s.group.runs, LEADERBOARD_FRACTION)]
         rows.append(
             [
                 str(rank),
@@ -86,7 +124,11 @@ def _rows(results: Sequence[Results]) -> list[list[str]]:
                 f"`{result.protocol_name}`",
                 budget_text(result.protocol, s.group.entry),
                 str(len(s.group.runs)),
-                *headline_cells(s, LEADERBOARD_FRACTION),
+                s.final_return.format(),
+                *_time_cells(s),
+                _threshold_cell(result, s),
+                *resolution,
+                _conditions_cell(result, s),
                 "; ".join(sorted({p["hardware"] for p in provs})),
                 "; ".join(sorted({p["es_bench"] for p in provs})),
                 "; ".join(sorted({f"`{p['commit']}`" for p in provs})),
@@ -115,24 +157,53 @@ def _env_page(env_id: str, results: Sequence[Results], out_dir: Path) -> list[Pa
     slug = env_slug(env_id)
     plot_dir = out_dir / slug
     pct = format_fraction(LEADERBOARD_FRACTION)
+    with_resolution = conditions.has_resolution(results, LEADERBOARD_FRACTION)
     header = [
         "rank",
         "algorithm",
         "protocol",
         "budget",
         "seeds",
-        *headline_columns(LEADERBOARD_FRACTION),
+        "final return IQM [95% CI]",
+        f"time to {pct} [env steps] median [n/N]",
+        f"time to {pct} [s] median [n/N]",
+        f"time to {pct} [CPU s] median [n/N]",
+        f"{pct} threshold (definition)",
+        *([f"{pct} crossing resolution (largest gap)"] if with_resolution else []),
+        "conditions",
         "hardware",
         "es_bench",
         "commit",
         "reproduce",
     ]
-    thresholds = sorted(
-        {
-            format_number(r.threshold_values[LEADERBOARD_FRACTION])
-            for r in results
-            if LEADERBOARD_FRACTION in r.threshold_values
-        }
+    definitions = sorted({conditions.threshold_definition(r.protocol) for r in results})
+    formulas = "; ".join(
+        f"`{d.replace('_', '-')}`: {conditions.definition_formula(d, LEADERBOARD_FRACTION)}"
+        + (", the paper's definition" if d == "paper" else "")
+        for d in definitions
+    )
+    notes = [
+        f"Ranked by median env steps to {pct} of optimal (then by median training seconds); the "
+        f"threshold column gives the return each row had to reach and its definition ({formulas}), "
+        "marked `⚠ ≤ trivial X` where a trivial policy (never flap, stand still, zero action) "
+        "already earns X. Runs that never reached it count as never, so a median is finite only "
+        "when more than half of the seeds reached it (`n/N` = seeds that did). Beside the steps: "
+        "median training wall-clock seconds and CPU seconds to the crossing, pretraining charged; "
+        "times are from the hardware named in each row, compare them only across rows on the "
+        "same hardware. " + HORIZON_NOTE + " Final return: " + IQM_NOTE,
+    ]
+    if with_resolution:
+        notes.append(
+            "Crossing resolution: the largest (steps − steps of the evaluation before) / steps over "
+            "the row's crossings: each crossing happened within that share of its step count "
+            "(`n/a`: not recorded, or every crossing at the first evaluation)."
+        )
+    notes.append(
+        "Conditions: `⚠ dirty tree`: a session ran from a git working tree with uncommitted "
+        "changes, so the commit does not pin the code; `⚠ contended [n/N runs]`: n runs got less "
+        f"than {conditions.CONTENDED_RATIO:.0%} of a core (training CPU seconds / training seconds "
+        f"< {conditions.CONTENDED_RATIO:g}), so their seconds overstate what the algorithm needs; "
+        "`ok`: neither."
     )
     lines = [
         f"# Leaderboard: `{env_id}`",
@@ -140,15 +211,11 @@ def _env_page(env_id: str, results: Sequence[Results], out_dir: Path) -> list[Pa
         "Generated by `es-bench leaderboard` from the stored results of the run directories "
         "below; do not edit by hand, regenerate.",
         "",
-        f"Ranked by median time to {pct} of optimal (return ≥ "
-        f"{', '.join(thresholds) or 'n/a'}) in training wall-clock seconds, pretraining "
-        "charged; runs that never reached it count as never, so a median is finite only when "
-        "more than half of the seeds reached it (`n/N` = seeds that did). Final return: IQM "
-        f"over seeds with a 95% stratified bootstrap CI ({N_RESAMPLES} resamples, seeded). "
-        "Times are from the hardware named in each row; compare seconds only across rows on "
-        "the same hardware.",
-        "",
-        markdown_table(header, _rows(results)),
+    ]
+    for note in notes:
+        lines += [note, ""]
+    lines += [
+        markdown_table(header, _rows(results, with_resolution)),
         "## Learning curves",
         "",
     ]

@@ -27,6 +27,7 @@ __all__ = [
     "Group",
     "Results",
     "RunData",
+    "dig",
     "budget_text",
     "load_results",
     "provenance_fields",
@@ -135,7 +136,7 @@ def _grid_label(grid_point: Mapping[str, Any]) -> str:
     return ", ".join(f"{k}={_short(v)}" for k, v in sorted(grid_point.items()))
 
 
-def _dig(mapping: Any, *keys: str) -> Any:
+def dig(mapping: Any, *keys: str) -> Any:
     """``mapping[k1][k2]...`` or None when any level is missing or not a mapping."""
     for key in keys:
         if not isinstance(mapping, Mapping) or key not in mapping:
@@ -150,7 +151,7 @@ def _env_id(protocol: Mapping[str, Any], runs: Sequence[RunRecord]) -> str:
         env = source.get("env") if isinstance(source, Mapping) else None
         if isinstance(env, str):
             return env
-        for candidate in (_dig(env, "id"), _dig(source, "env_id")):
+        for candidate in (dig(env, "id"), dig(source, "env_id")):
             if isinstance(candidate, str):
                 return candidate
     return "unknown-env"
@@ -178,10 +179,10 @@ def budget_text(protocol: Mapping[str, Any], entry: str) -> str:
         E.g. ``"1,000,000 steps"``, ``"1,000,000 steps or 3600 s"`` (whichever comes first) or
         ``"500,000 steps (incl. ES pretraining 200,000 steps)"``; ``"?"`` when unknown.
     """
-    spec = _dig(protocol, "algorithms", entry)
-    budget = _dig(spec, "budget") or _dig(protocol, "budget")
+    spec = dig(protocol, "algorithms", entry)
+    budget = dig(spec, "budget") or dig(protocol, "budget")
     text = " or ".join(_budget_parts(budget)) or "?"
-    pre = _dig(spec, "pretrain")
+    pre = dig(spec, "pretrain")
     if isinstance(pre, Mapping):
         pre_text = " or ".join(_budget_parts(pre)) or "?"
         counted = pre.get("counts_toward_budget", True)
@@ -203,16 +204,16 @@ def provenance_fields(provenance: Mapping[str, Any]) -> dict[str, str]:
         ``{"es_bench": ..., "commit": ..., "hardware": ...}``; ``"?"`` where unknown. A commit
         from a dirty tree gets a ``+dirty`` suffix.
     """
-    version = _dig(provenance, "es_bench")
-    commit = _dig(provenance, "git", "commit")
-    dirty = _dig(provenance, "git", "dirty")
-    machine = _dig(provenance, "machine") or {}
+    version = dig(provenance, "es_bench")
+    commit = dig(provenance, "git", "commit")
+    dirty = dig(provenance, "git", "dirty")
+    machine = dig(provenance, "machine") or {}
     parts = [str(machine["cpu"])] if machine.get("cpu") else []
     if machine.get("usable_cores"):
         parts.append(f"{machine['usable_cores']} usable cores")
     if machine.get("memory_gib"):
         parts.append(f"{machine['memory_gib']:g} GiB")
-    jobs, threads = _dig(provenance, "jobs"), _dig(provenance, "threads_per_run")
+    jobs, threads = dig(provenance, "jobs"), dig(provenance, "threads_per_run")
     if jobs:
         text = f"{jobs} parallel run{'s' if jobs != 1 else ''}"
         if threads:

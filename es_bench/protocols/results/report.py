@@ -5,8 +5,10 @@ learning curves against cumulative training wall-clock seconds and against env s
 seeds, 95% bootstrap band, threshold lines, charged ES pretraining shaded), a grid-robustness
 figure per threshold, and writes ``RUN_DIR/report/report.md`` embedding them with the tables:
 time-to-threshold (censored runs counted, ``n/N`` success), final-return IQM with its CI,
-probability of improvement of pretrained over from-scratch runs, robustness of each grid, and
-any run that did not finish.
+probability of improvement of pretrained over from-scratch runs, robustness of each grid, the
+conditions the runs had (dirty tree, contended runs; :mod:`.conditions`), and any run that did
+not finish. Thresholds say their definition and are marked where a trivial policy reaches them;
+the crossings' resolution is shown when the store recorded it.
 
 The output depends only on the stored results: no "now" timestamps, seeded bootstraps, fixed
 ordering (protocol order), byte-stable PNGs — rerunning gives identical files.
@@ -21,10 +23,11 @@ from pathlib import Path
 import numpy as np
 from matplotlib.typing import ColorType
 
-from es_bench.protocols.results import plots
+from es_bench.protocols.results import conditions, plots
 from es_bench.protocols.results.formatting import format_fraction, format_number, markdown_table
 from es_bench.protocols.results.loading import Group, Results, budget_text, load_results
 from es_bench.protocols.results.summary import (
+    PROBABILITY_NOTE,
     STATISTICS_NOTE,
     GroupSummary,
     compare_pretrained,
@@ -161,7 +164,9 @@ def _header(results: Results, groups: Sequence[Group]) -> list[str]:
     n_done = sum(len(g.runs) for g in groups)
     n_all = n_done + sum(len(g.unfinished) for g in groups)
     seeds = sorted({r.run.seed for g in groups for r in g.runs})
+    finished = [r for g in groups for r in g.runs]
     description = str(results.protocol.get("description", "") or "").strip()
+    definition = conditions.threshold_definition(results.protocol)
     rows = [
         ["env", f"`{results.env_id}`"],
         ["protocol", f"`{results.protocol_name}`"],
@@ -170,10 +175,22 @@ def _header(results: Results, groups: Sequence[Group]) -> list[str]:
         [
             "thresholds",
             "; ".join(
-                f"{format_fraction(f)} of optimal: return ≥ {format_number(v)}"
+                " ".join(
+                    x
+                    for x in (
+                        f"{format_fraction(f)} of optimal: return ≥ {format_number(v)}",
+                        conditions.trivial_text(v, conditions.trivial_return(finished, f)),
+                    )
+                    if x
+                )
                 for f, v in results.threshold_values.items()
             )
             or "none recorded",
+        ],
+        [
+            "threshold definition",
+            f"`{definition.replace('_', '-')}`: {conditions.definition_formula(definition)}"
+            + (" (the paper's)" if definition == "paper" else ""),
         ],
     ]
     for i, prov in enumerate(results.provenance):
@@ -197,11 +214,25 @@ def _threshold_section(results: Results, summaries: Sequence[GroupSummary]) -> l
     lines = ["## Time to threshold", ""]
     if not results.fractions:
         return [*lines, "No threshold results recorded.", ""]
+    definition = conditions.threshold_definition(results.protocol)
+    finished = [r for s in summaries for r in s.group.runs]
     for f in results.fractions:
+        value = results.threshold_values[f]
         lines += [
-            f"### {format_fraction(f)} of optimal (return ≥ {format_number(results.threshold_values[f])})",
+            f"### {format_fraction(f)} of optimal (return ≥ {format_number(value)})",
+            "",
+            f"Threshold: {conditions.definition_formula(definition, f)} "
+            f"(`{definition.replace('_', '-')}`).",
             "",
         ]
+        mark = conditions.trivial_text(value, conditions.trivial_return(finished, f))
+        if mark:
+            lines += [
+                f"{mark}: a trivial policy (never flap, stand still, zero action) already earns "
+                "this; reaching it says little about learning the task.",
+                "",
+            ]
+        with_resolution = conditions.max_resolution(finished, f) is not None
         rows = []
         for s in summaries:
             t = s.thresholds[f]
@@ -214,6 +245,7 @@ def _threshold_section(results: Results, summaries: Sequence[GroupSummary]) -> l
                     t.seconds.format(),
                     t.steps.format(),
                     t.cpu_seconds.format(),
+                    *([conditions.resolution_text(s.group.runs, f)] if with_resolution else []),
                 ]
             )
         lines.append(
@@ -225,11 +257,44 @@ def _threshold_section(results: Results, summaries: Sequence[GroupSummary]) -> l
                     "median time [s] [n/N]",
                     "median env steps [n/N]",
                     "median CPU time [s] [n/N]",
+                    *(["crossing resolution (largest gap)"] if with_resolution else []),
                 ],
                 rows,
             )
         )
     return lines
+
+
+def _conditions_section(results: Results) -> list[str]:
+    """Dirty trees and contended runs: what the numbers' conditions were."""
+    lines = ["## Run conditions", ""]
+    dirty = conditions.dirty_sessions(results)
+    contended = conditions.contended_runs(results.groups)
+    if dirty:
+        lines += [
+            "⚠ dirty tree: a session ran from a git working tree with uncommitted changes, so the "
+            "commit above does not pin the code that ran.",
+            "",
+        ]
+    if not contended:
+        lines += [f"Every finished run got at least {conditions.CONTENDED_RATIO:.0%} of a core.", ""]
+        return lines
+    rows = [
+        [
+            c.label,
+            format_number(c.cpu_wall_ratio or math.nan, 3),
+            "n/a" if c.load_average is None else format_number(c.load_average, 3),
+        ]
+        for c in contended
+    ]
+    return [
+        *lines,
+        f"⚠ contended: these runs got less than {conditions.CONTENDED_RATIO:.0%} of a core "
+        "(training CPU seconds / training seconds), so their seconds overstate what the "
+        "algorithm needs; compare them by env steps.",
+        "",
+        markdown_table(["run", "training CPU / wall", "largest 1-min load average"], rows),
+    ]
 
 
 def _final_section(results: Results, summaries: Sequence[GroupSummary]) -> list[str]:
@@ -294,10 +359,7 @@ def _pretrain_section(results: Results) -> list[str]:
     return [
         "## Pretrained vs from scratch",
         "",
-        "Probability of improvement: the chance that a random pretrained run beats a random "
-        "from-scratch run (Mann–Whitney U / nm, ties count ½; runs that never reach a "
-        "threshold tie with each other and lose to any that do). 0.5 = no difference. "
-        "Intervals: 95% bootstrap, both samples resampled independently.",
+        PROBABILITY_NOTE,
         "",
         markdown_table(header, rows),
     ]
@@ -425,6 +487,7 @@ def write_report(run_dir: Path) -> Path:
         lines += _pretrain_section(results)
         grid_lines, _ = _grid_section(results, summaries, out_dir)
         lines += grid_lines
+        lines += _conditions_section(results)
     else:
         lines += ["No finished runs yet.", ""]
     lines += _unfinished_section(results)

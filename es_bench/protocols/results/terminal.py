@@ -4,7 +4,10 @@ It shows the same statistics as the markdown report and the leaderboards, comput
 code (:func:`~es_bench.protocols.results.summary.summarize`): one row per configuration (an
 algorithm entry at one grid point), the final-return IQM with its 95% bootstrap CI and the
 censored median time to the threshold in training seconds and in env steps, with ``n/N``
-seeds reaching it. Entries with a grid get a robustness line; failed runs are listed.
+seeds reaching it. The title says how the threshold is defined (and marks one a trivial policy
+reaches); entries with a grid get a robustness line; the resolution of the crossings is given
+when the store recorded it; each run that got less than 90% of a core gets a warning line;
+failed runs are listed.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import math
 import textwrap
 from pathlib import Path
 
+from es_bench.protocols.results import conditions
 from es_bench.protocols.results.formatting import format_fraction, format_number, text_table
 from es_bench.protocols.results.loading import Results, load_results
 from es_bench.protocols.results.summary import (
@@ -58,9 +62,17 @@ def summary_table(run_dir: str | Path, fraction: float | None = None) -> str:
     fraction = _fraction(results, fraction)
     fractions = [fraction] if fraction is not None else []
     title = f"{results.protocol_name}: {results.env_id}"
+    finished = [r for g in results.groups for r in g.runs]
     if fraction is not None and fraction in results.threshold_values:
-        threshold = format_number(results.threshold_values[fraction])
-        title += f", threshold {format_fraction(fraction)} of optimal = return {threshold}"
+        value = results.threshold_values[fraction]
+        definition = conditions.threshold_definition(results.protocol)
+        title += (
+            f", threshold {format_fraction(fraction)} of optimal = return {format_number(value)} "
+            f"({definition.replace('_', '-')}: {conditions.definition_formula(definition, fraction)})"
+        )
+        mark = conditions.trivial_text(value, conditions.trivial_return(finished, fraction))
+        if mark:
+            title += f" {mark}: a trivial policy reaches it"
     headline = headline_columns(fraction if fraction is not None else PREFERRED_FRACTION)
     rows = []
     summaries = []
@@ -85,6 +97,19 @@ def summary_table(run_dir: str | Path, fraction: float | None = None) -> str:
             )
         if lines:
             parts.append("grid robustness:\n" + "\n".join(lines))
+    if fraction is not None and conditions.max_resolution(finished, fraction) is not None:
+        parts.append(
+            f"crossings of {format_fraction(fraction)} measured to "
+            f"{conditions.resolution_text(finished, fraction)}: largest (steps - previous "
+            "evaluation's steps) / steps"
+        )
+    for c in conditions.contended_runs(results.groups):
+        parts.append(
+            f"warning: {c.label} got {c.cpu_wall_ratio:.2f} of a core (training CPU/wall < "
+            f"{conditions.CONTENDED_RATIO:g}"
+            + (f", load average up to {c.load_average:.2f}" if c.load_average is not None else "")
+            + "): its seconds are inflated; run fewer runs at once or on a quieter machine"
+        )
     failed = [r for g in results.groups for r in g.unfinished if r.status == "failed"]
     if failed:
         parts.append(

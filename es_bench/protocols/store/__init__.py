@@ -5,7 +5,7 @@ table, plot and leaderboard is made from it. The database is opened in WAL mode,
 report made while runs are still going) never block the writers (one process per parallel run),
 and every write is a transaction: a ``kill -9`` at any moment leaves it consistent.
 
-Schema (``SCHEMA_VERSION = 1``)::
+Schema (``SCHEMA_VERSION = 2``)::
 
     meta(key TEXT PRIMARY KEY, value TEXT)
         schema_version, protocol_name, protocol_hash (sha256 of the resolved protocol without
@@ -42,18 +42,33 @@ Schema (``SCHEMA_VERSION = 1``)::
     final(run_id TEXT PRIMARY KEY, final_return_mean REAL, final_return_std REAL,
           timesteps INTEGER, seconds REAL, cpu_seconds REAL, wall_seconds REAL,
           pretrain_timesteps INTEGER, pretrain_seconds REAL, auc_steps REAL,
-          auc_seconds REAL, n_evals INTEGER, stop_reason TEXT)
+          auc_seconds REAL, n_evals INTEGER, stop_reason TEXT,
+          cpu_wall_ratio REAL NULL, load_average REAL NULL)
         Written with ``thresholds`` and the ``finished`` status in ONE transaction when a run
         ends. ``final_return_*`` is the last evaluation; ``auc_*`` is the mean evaluation
         return over training (trapezoidal area under the curve divided by its length, in
         steps or seconds); ``stop_reason`` is ``timesteps`` or ``seconds``.
+        ``cpu_wall_ratio`` is training CPU seconds / training wall seconds (the cores the run
+        got); ``load_average`` the largest 1-minute load average read at the run's start, at
+        its evaluations and at its end (schema 2).
 
     thresholds(run_id TEXT, fraction REAL, threshold REAL, reached INTEGER, seconds REAL,
                steps INTEGER, cpu_seconds REAL, eval_index INTEGER NULL,
+               prev_steps INTEGER NULL, trivial_return REAL NULL,
                PRIMARY KEY (run_id, fraction))
         Time-to-threshold as survival data: when ``reached`` is 1, ``seconds``/``steps``/
         ``cpu_seconds`` are those of the first evaluation whose mean return is >= ``threshold``;
         when 0 the run is censored and they are the totals the run trained for.
+        ``prev_steps`` (schema 2) is the env steps of the evaluation before the crossing (NULL
+        if censored or reached at the first evaluation): the crossing lies in
+        (prev_steps, steps]. ``trivial_return`` (schema 2) is the env's trivial-policy return
+        when the run was made (NULL if unknown).
+
+Schema versions: a store of schema 1 (no ``cpu_wall_ratio``, ``load_average``,
+``prev_steps``, ``trivial_return``) is read as it is, the missing fields None, and is not
+modified by reading; the first write (``Store(path, create=True)``, as ``es-bench run`` opens
+it, or any write method) adds the columns (``ALTER TABLE ... ADD COLUMN``, NULL in the old rows)
+and sets ``schema_version`` to 2.
 
 Crash safety: a run is *claimed* (status ``running``, ``attempts + 1``, its old curve rows
 deleted) in one transaction; evaluation rows are then committed one by one, each guarded by the

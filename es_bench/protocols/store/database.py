@@ -26,8 +26,50 @@ from es_bench.protocols.store.records import (
     ThresholdRecord,
 )
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 STORE_FILENAME = "store.sqlite"
+
+#: Columns each schema version added, as ``(table, column, SQL type)``; a store of an older
+#: version gets them (``ALTER TABLE ... ADD COLUMN``, NULL in existing rows) when it is first
+#: written to, and reads as None for them until then.
+_ADDED_COLUMNS: dict[int, tuple[tuple[str, str, str], ...]] = {
+    2: (
+        ("final", "cpu_wall_ratio", "REAL"),
+        ("final", "load_average", "REAL"),
+        ("thresholds", "prev_steps", "INTEGER"),
+        ("thresholds", "trivial_return", "REAL"),
+    ),
+}
+
+_FINAL_COLUMNS = (
+    "run_id",
+    "final_return_mean",
+    "final_return_std",
+    "timesteps",
+    "seconds",
+    "cpu_seconds",
+    "wall_seconds",
+    "pretrain_timesteps",
+    "pretrain_seconds",
+    "auc_steps",
+    "auc_seconds",
+    "n_evals",
+    "stop_reason",
+    "cpu_wall_ratio",
+    "load_average",
+)
+_THRESHOLD_COLUMNS = (
+    "run_id",
+    "fraction",
+    "threshold",
+    "reached",
+    "seconds",
+    "steps",
+    "cpu_seconds",
+    "eval_index",
+    "prev_steps",
+    "trivial_return",
+)
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -83,7 +125,9 @@ CREATE TABLE IF NOT EXISTS final (
     auc_steps REAL NOT NULL,
     auc_seconds REAL NOT NULL,
     n_evals INTEGER NOT NULL,
-    stop_reason TEXT NOT NULL
+    stop_reason TEXT NOT NULL,
+    cpu_wall_ratio REAL,
+    load_average REAL
 );
 CREATE TABLE IF NOT EXISTS thresholds (
     run_id TEXT NOT NULL REFERENCES runs(run_id),
@@ -94,6 +138,8 @@ CREATE TABLE IF NOT EXISTS thresholds (
     steps INTEGER NOT NULL,
     cpu_seconds REAL NOT NULL,
     eval_index INTEGER,
+    prev_steps INTEGER,
+    trivial_return REAL,
     PRIMARY KEY (run_id, fraction)
 );
 """
@@ -139,6 +185,7 @@ class Store:
         self._conn.execute("PRAGMA journal_mode = WAL")
         self._conn.execute("PRAGMA synchronous = FULL")
         self._conn.execute("PRAGMA foreign_keys = ON")
+        self.schema_version = SCHEMA_VERSION  # the schema as read from the file, set below
         if create:
             with self._tx():
                 for statement in _SCHEMA.split(";"):
@@ -151,11 +198,47 @@ class Store:
         version = self._meta("schema_version")
         if version is None:
             raise ConfigError(f"{self.path}: not an es_bench results store (no schema_version)")
-        if int(version) != SCHEMA_VERSION:
+        if not version.isdigit() or not 1 <= int(version) <= SCHEMA_VERSION:
             raise ConfigError(
-                f"{self.path}: results store schema {version}, this es_bench reads "
+                f"{self.path}: results store schema {version}, this es_bench reads 1 to "
                 f"{SCHEMA_VERSION}; rerun with --fresh or use the matching es_bench version"
             )
+        self.schema_version = int(version)
+        if create:
+            self._upgrade()
+
+    def _upgrade(self) -> None:
+        """Bring a store of an older schema to :data:`SCHEMA_VERSION` (added columns are NULL).
+
+        Done on the first write, never by a reader: a store only read stays as it is on disk.
+        """
+        if self.schema_version >= SCHEMA_VERSION:
+            return
+        self._conn.execute("BEGIN IMMEDIATE")
+        try:
+            # read again inside the transaction: another writer may have upgraded it meanwhile
+            current = int(self._meta("schema_version") or SCHEMA_VERSION)
+            for version in range(current + 1, SCHEMA_VERSION + 1):
+                for table, column, kind in _ADDED_COLUMNS.get(version, ()):
+                    if column not in self._columns(table):
+                        self._conn.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
+            self._conn.execute(
+                "UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),)
+            )
+        except BaseException:
+            self._conn.execute("ROLLBACK")
+            raise
+        self._conn.execute("COMMIT")
+        self.schema_version = SCHEMA_VERSION
+
+    def _columns(self, table: str) -> set[str]:
+        """The column names of a table."""
+        return {row[1] for row in self._conn.execute(f"PRAGMA table_info({table})").fetchall()}
+
+    def _select(self, table: str, columns: Sequence[str]) -> str:
+        """``SELECT`` of ``columns`` from ``table``, NULL for those an older schema lacks."""
+        have = self._columns(table)
+        return "SELECT " + ", ".join(c if c in have else f"NULL AS {c}" for c in columns) + f" FROM {table}"
 
     # ------------------------------------------------------------------ plumbing
 
@@ -171,7 +254,12 @@ class Store:
 
     @contextmanager
     def _tx(self) -> Iterator[sqlite3.Connection]:
-        """A write transaction (BEGIN IMMEDIATE ... COMMIT, ROLLBACK on error)."""
+        """A write transaction (BEGIN IMMEDIATE ... COMMIT, ROLLBACK on error).
+
+        A store of an older schema is upgraded first (see :meth:`_upgrade`).
+        """
+        if self.schema_version < SCHEMA_VERSION:
+            self._upgrade()
         self._conn.execute("BEGIN IMMEDIATE")
         try:
             yield self._conn
@@ -339,10 +427,8 @@ class Store:
         with self._tx() as c:
             self._check_attempt(c, run_id, attempt)
             c.execute(
-                "INSERT INTO final(run_id, final_return_mean, final_return_std, timesteps, "
-                "seconds, cpu_seconds, wall_seconds, pretrain_timesteps, pretrain_seconds, "
-                "auc_steps, auc_seconds, n_evals, stop_reason) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                f"INSERT INTO final({', '.join(_FINAL_COLUMNS)}) "
+                f"VALUES ({', '.join('?' for _ in _FINAL_COLUMNS)})",
                 (
                     run_id,
                     final.final_return_mean,
@@ -357,11 +443,13 @@ class Store:
                     final.auc_seconds,
                     final.n_evals,
                     final.stop_reason,
+                    _optional_float(final.cpu_wall_ratio),
+                    _optional_float(final.load_average),
                 ),
             )
             c.executemany(
-                "INSERT INTO thresholds(run_id, fraction, threshold, reached, seconds, steps, "
-                "cpu_seconds, eval_index) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                f"INSERT INTO thresholds({', '.join(_THRESHOLD_COLUMNS)}) "
+                f"VALUES ({', '.join('?' for _ in _THRESHOLD_COLUMNS)})",
                 [
                     (
                         run_id,
@@ -372,6 +460,8 @@ class Store:
                         t.steps,
                         t.cpu_seconds,
                         t.eval_index,
+                        None if t.prev_steps is None else int(t.prev_steps),
+                        _optional_float(t.trivial_return),
                     )
                     for t in thresholds
                 ],
@@ -467,7 +557,7 @@ class Store:
 
     def final_metrics(self, run_id: str | None = None) -> dict[str, FinalMetrics]:
         """Final metrics of finished runs (or of one run), keyed by run id."""
-        sql = "SELECT * FROM final"
+        sql = self._select("final", _FINAL_COLUMNS)
         args: tuple[Any, ...] = ()
         if run_id is not None:
             sql += " WHERE run_id = ?"
@@ -477,10 +567,7 @@ class Store:
 
     def thresholds(self, run_id: str | None = None) -> dict[str, list[ThresholdRecord]]:
         """Time-to-threshold records of finished runs, keyed by run id, by fraction."""
-        sql = (
-            "SELECT run_id, fraction, threshold, reached, seconds, steps, cpu_seconds, "
-            "eval_index FROM thresholds"
-        )
+        sql = self._select("thresholds", _THRESHOLD_COLUMNS)
         args: tuple[Any, ...] = ()
         if run_id is not None:
             sql += " WHERE run_id = ?"
@@ -488,7 +575,7 @@ class Store:
         out: dict[str, list[ThresholdRecord]] = {}
         for r in self._conn.execute(sql + " ORDER BY run_id, fraction", args).fetchall():
             out.setdefault(r[0], []).append(
-                ThresholdRecord(r[0], r[1], r[2], bool(r[3]), r[4], r[5], r[6], r[7])
+                ThresholdRecord(r[0], r[1], r[2], bool(r[3]), r[4], r[5], r[6], r[7], r[8], r[9])
             )
         return out
 
@@ -517,6 +604,11 @@ def _run_from_row(r: Sequence[Any]) -> RunRecord:
         finished_at=r[13],
         error=r[14],
     )
+
+
+def _optional_float(value: float | None) -> float | None:
+    """``float(value)``, None kept."""
+    return None if value is None else float(value)
 
 
 def _point_from_row(r: Sequence[Any]) -> CurvePoint:

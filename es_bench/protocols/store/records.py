@@ -108,6 +108,10 @@ class FinalMetrics:
         auc_seconds: Mean evaluation return over training, by training seconds.
         n_evals: Number of evaluations.
         stop_reason: ``"timesteps"`` or ``"seconds"``: which budget ended the run.
+        cpu_wall_ratio: Training CPU seconds / training wall-clock seconds: the cores the run
+            got (below 0.9 with one thread: it shared a core). None in stores of schema 1.
+        load_average: The machine's 1-minute load average, the largest of its readings at the
+            run's start, at each evaluation and at its end. None in stores of schema 1.
     """
 
     run_id: str
@@ -123,6 +127,8 @@ class FinalMetrics:
     auc_seconds: float
     n_evals: int
     stop_reason: str
+    cpu_wall_ratio: float | None = None
+    load_average: float | None = None
 
 
 @dataclass(frozen=True)
@@ -139,6 +145,13 @@ class ThresholdRecord:
         steps: Env steps at that evaluation (or the total, if censored).
         cpu_seconds: CPU seconds at that evaluation (or the total, if censored).
         eval_index: The evaluation that reached it, or None if censored.
+        prev_steps: Env steps of the evaluation before the one that reached it (the crossing
+            lies between the two, so ``(steps - prev_steps) / steps`` is how finely it was
+            measured); None if censored, reached at the first evaluation, or in a store of
+            schema 1.
+        trivial_return: The return of the env's trivial policy (never flap, stand still,
+            zero action, random Breakout) when the run was made: a threshold at or below it
+            says little. None when unknown or in a store of schema 1.
     """
 
     run_id: str
@@ -149,11 +162,30 @@ class ThresholdRecord:
     steps: int
     cpu_seconds: float
     eval_index: int | None
+    prev_steps: int | None = None
+    trivial_return: float | None = None
 
     @property
     def censored(self) -> bool:
         """True when the run never reached the threshold."""
         return not self.reached
+
+    @property
+    def resolution(self) -> float | None:
+        """``(steps - prev_steps) / steps``: the crossing's relative uncertainty in env steps.
+
+        None when unknown (censored, reached at the first evaluation, or not recorded).
+        """
+        if not self.reached or self.prev_steps is None or self.steps <= 0:
+            return None
+        return (self.steps - self.prev_steps) / self.steps
+
+    @property
+    def trivial(self) -> bool | None:
+        """Whether the threshold is at or below the trivial-policy return (None: unknown)."""
+        if self.trivial_return is None:
+            return None
+        return self.threshold <= self.trivial_return
 
 
 @dataclass(frozen=True)

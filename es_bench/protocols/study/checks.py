@@ -188,6 +188,12 @@ def check_pretrain(loaded: LoadedProtocol, name: str, entry: AlgorithmEntry) -> 
         raise loaded.error(
             (*loc, "prefill_steps"), f"prefill_steps fills a DQN replay buffer; {target} has none"
         )
+    if pre.prefill_epsilon is not None and not pre.prefill_steps:
+        raise loaded.error(
+            (*loc, "prefill_epsilon"),
+            "prefill_epsilon is the exploration of the replay-buffer prefill; set prefill_steps too "
+            "(e.g. prefill_steps: 10000) or remove prefill_epsilon",
+        )
     es_cls = _resolve(loaded, ("algorithms", pre.source, "algo"), src.algo)
     for key, problem in algos.check_hyperparams(es_cls, pre.hyperparams):
         raise loaded.error((*loc, "hyperparams", key), problem)
@@ -232,3 +238,10 @@ def _check_transfer_kwargs(
             close = difflib.get_close_matches(key, accepted, n=1)
             hint = f"did you mean {close[0]!r}?" if close else f"accepted: {', '.join(accepted) or 'none'}"
             raise loaded.error((*loc, "transfer", key), f"not an option of {func_name}; {hint}")
+    modes = tuple(getattr(transfer, "TRANSFER_MODES", ()))
+    if "mode" in kwargs and kwargs["mode"] not in modes:
+        raise loaded.error(
+            (*loc, "transfer", "mode"),
+            f"unknown transfer mode {kwargs['mode']!r}; use one of {', '.join(repr(m) for m in modes)} "
+            "(exact: the whole ES network; paper: what the paper's code copied)",
+        )

@@ -13,15 +13,19 @@ import copy
 import hashlib
 import itertools
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from es_bench.errors import ConfigError, EsBenchError
 from es_bench.protocols.study.algorithm_names import canonical_name
 from es_bench.protocols.study.schema import AlgorithmEntry, Protocol
 
 #: Grid keys that address something other than ``hyperparams`` (dotted paths into the entry).
 GRID_ROOTS = ("hyperparams", "policy_kwargs", "env_kwargs", "n_envs", "pretrain", "policy")
 ID_LENGTH = 12
+#: RunSpec fields that are not part of a run's identity (not hashed into its id).
+_NOT_IDENTITY = ("run_id", "label", "grid_index", "grid_point", "thresholds", "save_models", "trivial_return")
 
 
 @dataclass(frozen=True)
@@ -40,6 +44,7 @@ class PretrainSpec:
     fine_tune_defaults: bool
     prefill_steps: int
     counts_toward_budget: bool
+    prefill_epsilon: float | None = None
 
 
 @dataclass(frozen=True)
@@ -65,9 +70,11 @@ class RunSpec:
         pretrain: The ES phase, or None.
         budget_timesteps: Env-step budget (None: only seconds).
         budget_seconds: Training-seconds budget (None: only steps).
-        eval: The evaluation schedule (``EvalSchedule.model_dump()``).
+        eval: The evaluation schedule (``EvalSchedule.config()``: without the unset geometric keys).
         thresholds: ``(fraction, threshold return)`` pairs.
         save_models: Save the final model in the run directory.
+        trivial_return: The env's trivial-policy return (recorded beside each threshold, so
+            the tables can mark thresholds a trivial policy already reaches), or None.
     """
 
     run_id: str
@@ -91,12 +98,15 @@ class RunSpec:
     eval: dict[str, Any]
     thresholds: tuple[tuple[float, float], ...] = field(default=())
     save_models: bool = False
+    trivial_return: float | None = None
 
     def config(self) -> dict[str, Any]:
         """The resolved configuration that identifies the run (hashed into ``run_id``)."""
         d = asdict(self)
-        for k in ("run_id", "label", "grid_index", "grid_point", "thresholds", "save_models"):
+        for k in _NOT_IDENTITY:
             d.pop(k)
+        if d["pretrain"] is not None and d["pretrain"]["prefill_epsilon"] is None:
+            d["pretrain"].pop("prefill_epsilon")  # unset: the ids of protocols written before it stay
         return d
 
 
@@ -137,21 +147,69 @@ def grid_points(entry: AlgorithmEntry) -> list[dict[str, Any]]:
     return [dict(zip(keys, values, strict=True)) for values in itertools.product(*entry.grid.values())]
 
 
-def resolve_thresholds(protocol: Protocol) -> tuple[tuple[float, float], ...]:
-    """The protocol's thresholds as ``(fraction, return)`` pairs.
+def _reference(protocol: Protocol) -> tuple[float, float, float | None]:
+    """``(random, optimal, trivial)`` of the protocol's threshold reference.
 
     Raises:
         ConfigError: If ``reference: env`` and the env has no reference scores.
     """
     ref = protocol.threshold.reference
-    if ref is None:
-        from es_bench.envs import reference_scores
+    if ref is not None:
+        return ref.random, ref.optimal, ref.trivial
+    from es_bench.envs import reference_scores
 
-        scores = reference_scores(protocol.env.id)
-        random, optimal = scores.random, scores.optimal
-    else:
-        random, optimal = ref.random, ref.optimal
-    return tuple((f, random + f * (optimal - random)) for f in protocol.threshold.fractions)
+    scores = reference_scores(protocol.env.id)
+    trivial = scores.trivial if math.isfinite(scores.trivial) else None
+    return scores.random, scores.optimal, trivial
+
+
+def threshold_value(definition: str, fraction: float, random: float, optimal: float) -> float:
+    """The threshold return of one fraction under a definition.
+
+    Args:
+        definition: ``"random_offset"`` (``random + fraction * (optimal - random)``) or
+            ``"paper"`` (``fraction * optimal``, the paper's "X% of the optimal reward").
+        fraction: The level, in (0, 1].
+        random: The random-policy return.
+        optimal: The optimal return.
+
+    Returns:
+        The return a run must reach.
+    """
+    if definition == "paper":
+        return fraction * optimal
+    return random + fraction * (optimal - random)
+
+
+def resolve_thresholds(protocol: Protocol) -> tuple[tuple[float, float], ...]:
+    """The protocol's thresholds as ``(fraction, return)`` pairs, by its ``threshold.definition``.
+
+    Raises:
+        ConfigError: If ``reference: env`` and the env has no reference scores, or if
+            ``definition: paper`` meets an optimal return that is not positive.
+    """
+    random, optimal, _ = _reference(protocol)
+    definition = protocol.threshold.definition
+    if definition == "paper" and not optimal > 0:
+        raise ConfigError(
+            f"definition: paper takes fraction x optimal, which needs a positive optimal return, "
+            f"got optimal {optimal:g}; use definition: random_offset for this env"
+        )
+    return tuple(
+        (f, threshold_value(definition, f, random, optimal)) for f in protocol.threshold.fractions
+    )
+
+
+def resolve_trivial(protocol: Protocol) -> float | None:
+    """The trivial-policy return the thresholds are compared with (None when unknown).
+
+    It comes from the explicit ``reference: {..., trivial: T}``, or from the env's reference
+    scores (``ReferenceScores.trivial``: never flap, stand still, zero action, random Breakout).
+    """
+    try:
+        return _reference(protocol)[2]
+    except EsBenchError:
+        return None
 
 
 def _label(entry_name: str, point: dict[str, Any], seed: int) -> str:
@@ -172,6 +230,7 @@ def expand(protocol: Protocol, thresholds: tuple[tuple[float, float], ...] = ())
         One RunSpec per (entry, grid point, seed).
     """
     runs: list[RunSpec] = []
+    trivial = resolve_trivial(protocol) if thresholds else None
     for name, entry in protocol.algorithms.items():
         base = entry.model_dump(by_alias=True)
         for gi, point in enumerate(grid_points(entry)):
@@ -192,6 +251,7 @@ def expand(protocol: Protocol, thresholds: tuple[tuple[float, float], ...] = ())
                     transfer=dict(resolved.pretrain.transfer),
                     fine_tune_defaults=resolved.pretrain.fine_tune_defaults,
                     prefill_steps=resolved.pretrain.prefill_steps,
+                    prefill_epsilon=resolved.pretrain.prefill_epsilon,
                     counts_toward_budget=resolved.pretrain.counts_toward_budget,
                 )
             for seed in protocol.seeds:
@@ -216,9 +276,10 @@ def expand(protocol: Protocol, thresholds: tuple[tuple[float, float], ...] = ())
                     pretrain=pretrain,
                     budget_timesteps=budget.timesteps,
                     budget_seconds=budget.seconds,
-                    eval=protocol.eval.model_dump(),
+                    eval=protocol.eval.config(),
                     thresholds=thresholds,
                     save_models=protocol.save_models,
+                    trivial_return=trivial,
                 )
                 runs.append(_with_id(spec))
     return runs
@@ -237,7 +298,22 @@ def execution_order(runs: list[RunSpec]) -> list[RunSpec]:
 
 
 def protocol_hash(protocol: Protocol, thresholds: tuple[tuple[float, float], ...]) -> str:
-    """Hash of everything that shapes the results (the executor and description excluded)."""
+    """Hash of everything that shapes the results (the executor and description excluded).
+
+    Keys added after the first release are left out while they hold their defaults (the
+    geometric schedule unset, ``threshold.definition: random_offset``, no explicit
+    ``reference.trivial``, no ``pretrain.prefill_epsilon``), so a run directory made before
+    them still matches its protocol.
+    """
     data = protocol.model_dump(by_alias=True, exclude={"executor", "description"})
+    data["eval"] = protocol.eval.config()
+    threshold = data["threshold"]
+    if threshold["definition"] == "random_offset":
+        del threshold["definition"]
+    if threshold["reference"] is not None and threshold["reference"]["trivial"] is None:
+        del threshold["reference"]["trivial"]
+    for entry in data["algorithms"].values():
+        if entry.get("pretrain") is not None and entry["pretrain"]["prefill_epsilon"] is None:
+            del entry["pretrain"]["prefill_epsilon"]
     data["resolved_thresholds"] = thresholds
     return stable_hash(data, length=64)

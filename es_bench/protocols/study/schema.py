@@ -9,12 +9,19 @@ Every key is documented in ``docs/protocols.md``; loading a file is
 
 from __future__ import annotations
 
+import math
 import re
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_.\-]*$")
+
+GEOMETRIC_RATIO = 1.25
+"""Default ``eval.ratio``: every gap of the geometric schedule at most 20% of its step count."""
+
+GEOMETRIC_KEYS = ("first_steps", "ratio", "max_gap_steps")
+"""The keys of the geometric evaluation schedule (left out of run configs when unset)."""
 
 
 class _Model(BaseModel):
@@ -45,27 +52,79 @@ class Budget(_Model):
 
 
 class EvalSchedule(_Model):
-    """When and how runs are evaluated (on a separate env, with the training clock paused)."""
+    """When and how runs are evaluated (on a separate env, with the training clock paused).
+
+    Three schedules, exactly one of them: every ``every_steps`` env steps, every
+    ``every_seconds`` training seconds, or a geometric env-step schedule that is dense early:
+    evaluations due at ``first_steps``, then each due point ``ratio`` times the previous one
+    (rounded to whole steps), the gap capped at ``max_gap_steps`` so late evaluations stay
+    regular. With ``ratio`` 1.25 every gap of the schedule is at most 20% of the step count it
+    ends at; an evaluation happens at the first callback at or after its due point, so a
+    threshold crossing is measured to within 20% plus at most one callback interval (one ES
+    generation, which no schedule can split).
+    """
 
     every_steps: int | None = Field(default=None, gt=0)
     every_seconds: float | None = Field(default=None, gt=0)
+    first_steps: int | None = Field(default=None, gt=0)
+    ratio: float | None = None
+    max_gap_steps: int | None = Field(default=None, gt=0)
     episodes: int = Field(default=10, gt=0)
     deterministic: bool = True
     max_episode_steps: int | None = Field(default=None, gt=0)
     at_start: bool = True
 
+    @field_validator("ratio")
+    @classmethod
+    def _ratio(cls, v: float | None) -> float | None:
+        if v is not None and not (v > 1.0 and math.isfinite(v)):
+            raise ValueError(
+                f"ratio must be a finite number > 1, got {v}; e.g. 1.25 (each gap at most 20% of its step)"
+            )
+        return v
+
     @model_validator(mode="after")
     def _exactly_one(self) -> EvalSchedule:
-        if (self.every_steps is None) == (self.every_seconds is None):
-            raise ValueError("give exactly one of every_steps and every_seconds, e.g. {every_seconds: 10}")
+        given = [self.every_steps, self.every_seconds, self.first_steps]
+        if sum(x is not None for x in given) != 1:
+            raise ValueError(
+                "give exactly one of every_steps and every_seconds (or first_steps for a geometric "
+                "schedule), e.g. {every_seconds: 10} or {first_steps: 1000, ratio: 1.25}"
+            )
+        if self.first_steps is None:
+            for key in ("ratio", "max_gap_steps"):
+                if getattr(self, key) is not None:
+                    raise ValueError(
+                        f"{key} belongs to the geometric schedule: give first_steps with it "
+                        f"(e.g. {{first_steps: 1000, ratio: 1.25}}) or remove {key}"
+                    )
+        elif self.ratio is None:
+            self.ratio = GEOMETRIC_RATIO
         return self
+
+    def config(self) -> dict[str, Any]:
+        """``model_dump()`` without the geometric keys when they are unset.
+
+        This is what a run's resolved configuration holds (and its id hashes), so protocols
+        written before the geometric schedule existed keep their run ids.
+        """
+        data = self.model_dump()
+        if self.first_steps is None:
+            for key in GEOMETRIC_KEYS:
+                data.pop(key)
+        return data
 
 
 class Reference(_Model):
-    """Explicit reference returns for the threshold (instead of the env's reference scores)."""
+    """Explicit reference returns for the threshold (instead of the env's reference scores).
+
+    ``trivial`` (optional) is the return of a trivial policy (do nothing, stand still, never
+    flap); the tables mark thresholds at or below it.
+    """
 
     random: float
     optimal: float
+    trivial: float | None = None
 
     @model_validator(mode="after")
     def _ordered(self) -> Reference:
@@ -75,12 +134,16 @@ class Reference(_Model):
 
 
 class Threshold(_Model):
-    """Performance thresholds as fractions of the way from the random to the optimal return.
+    """Performance thresholds: fractions of the optimal return, by one of two definitions.
 
-    ``threshold = random + fraction * (optimal - random)``; ``reference: env`` (the default)
-    takes ``random`` and ``optimal`` from ``es_bench.envs.reference_scores(env.id)``.
+    ``definition: random_offset`` (the default): ``threshold = random + fraction * (optimal -
+    random)``, a fraction of the way from the random to the optimal return. ``definition:
+    paper``: ``threshold = fraction * optimal``, as the paper's text ("25% of the optimal
+    reward") and its code (``reward >= 0.25 * max_y``) have it. ``reference: env`` (the
+    default) takes ``random`` and ``optimal`` from ``es_bench.envs.reference_scores(env.id)``.
     """
 
+    definition: Literal["random_offset", "paper"] = "random_offset"
     fractions: list[float] = Field(default_factory=lambda: [0.25], min_length=1)
     reference: Reference | None = None
 
@@ -128,6 +191,7 @@ class Pretrain(_Model):
     transfer: dict[str, Any] = Field(default_factory=dict)
     fine_tune_defaults: bool = True
     prefill_steps: int = Field(default=0, ge=0)
+    prefill_epsilon: float | None = Field(default=None, ge=0, le=1)
     counts_toward_budget: bool = True
 
     @model_validator(mode="after")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 
 import numpy as np
@@ -33,6 +34,56 @@ def test_schedule_needs_exactly_one():
         EvalTimer()
     with pytest.raises(ValueError):
         EvalTimer(every_steps=1, every_seconds=1.0)
+    with pytest.raises(ValueError):
+        EvalTimer(every_steps=1, first_steps=1000)
+    with pytest.raises(ValueError, match="belong to the geometric schedule"):
+        EvalTimer(every_steps=1, ratio=1.5)
+    with pytest.raises(ValueError, match="ratio must be a finite number > 1"):
+        EvalTimer(first_steps=1000, ratio=1.0)
+
+
+def test_geometric_due_points():
+    # 1000, then x1.25 rounded (1562.5 -> 1562, 1952.5 -> 1952: round half to even)
+    s = EvalTimer(first_steps=1000, ratio=1.25)
+    assert s.due_points(6000) == [1000, 1250, 1562, 1952, 2440, 3050, 3812, 4765, 5956]
+    assert s.ratio == 1.25 and EvalTimer(first_steps=10).ratio == 1.25  # the default
+    # a tiny start still advances at least one step per point
+    assert EvalTimer(first_steps=1, ratio=1.25).due_points(12) == [1, 2, 3, 4, 5, 6, 8, 10, 12]
+
+
+def test_geometric_gap_cap_makes_the_tail_regular():
+    s = EvalTimer(first_steps=1000, ratio=1.25, max_gap_steps=2000)
+    # 7445 -> 9306 (gap 1861), then round(9306 * 1.25) - 9306 = 2326 > 2000: every 2000 steps
+    assert s.due_points(16000) == [1000, 1250, 1562, 1952, 2440, 3050, 3812, 4765, 5956, 7445, 9306,
+                                   11306, 13306, 15306]
+    assert s.geometric_after(10**9) == 9306 + ((10**9 - 9306) // 2000 + 1) * 2000  # no walk
+
+
+def test_geometric_every_gap_within_20_percent():
+    s = EvalTimer(first_steps=1000, ratio=1.25)
+    points = s.due_points(10**7)
+    gaps = [(b - a) / b for a, b in itertools.pairwise(points)]
+    assert max(gaps) <= 0.2 + 1e-3  # 1 - 1/1.25, give or take the rounding to whole steps
+    assert len(points) == 42  # log(10**4) / log(1.25) + 1: dense early, few in all
+
+
+def test_geometric_timer_due_and_missed_points():
+    s = EvalTimer(first_steps=1000, ratio=1.25)
+    assert not s.due(999, 10**6) and s.due(1000, 0.0)  # steps only, seconds ignored
+    s.mark(1000, 0.0)
+    assert s.next_due == 1250
+    s.mark(2000, 0.0)  # one long generation jumped past 1250, 1562, 1952
+    assert s.next_due == 2440 and not s.due(2439, 0.0) and s.due(2440, 0.0)
+    s.mark(0, 0.0)  # an evaluation at the start (at_start) leaves the first point due
+    assert s.next_due == 1000
+
+
+def test_timer_from_a_resolved_schedule():
+    assert EvalTimer.from_schedule({"every_steps": 300, "every_seconds": None}).every_steps == 300
+    geo = EvalTimer.from_schedule(
+        {"every_steps": None, "every_seconds": None, "first_steps": 500, "ratio": 2.0, "max_gap_steps": None}
+    )
+    assert geo.due_points(5000) == [500, 1000, 2000, 4000]
 
 
 def test_eval_seed_is_derived_and_distinct():

@@ -150,3 +150,30 @@ def test_second_invocation_is_locked_out(tmp_path, capsys):
         code = main(["run", str(path), "--out", str(out), "--quiet", "--no-report"])
     assert code == 2
     assert "another es-bench run" in capsys.readouterr().err
+
+
+def test_only_fills_a_store_in_stages(tmp_path, capsys):
+    """`--only ENTRY` runs that entry; the others stay pending until a later call runs them."""
+    from support.protocol_helpers import BASE
+
+    path = write(tmp_path, BASE.replace("seeds: [0, 1]", "seeds: [0]"))
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--no-report", "--only", "dqn"]) == 0
+    with Store(out) as store:
+        status = {(r.entry, r.status) for r in store.runs()}
+    assert status == {("dqn", "finished"), ("ppo", "pending")}
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--no-report"]) == 0
+    with Store(out) as store:
+        runs = store.runs()
+    assert {r.status for r in runs} == {"finished"} and len(runs) == 3
+    assert {r.entry: r.attempts for r in runs if r.entry == "dqn"} == {"dqn": 1}  # not redone
+
+
+def test_only_with_an_unknown_entry_is_one_line(tmp_path, capsys):
+    from support.protocol_helpers import BASE
+
+    path = write(tmp_path, BASE)
+    assert main(["run", str(path), "--out", str(tmp_path / "run"), "--quiet", "--only", "dqn,sac"]) == 2
+    err = capsys.readouterr().err
+    assert "--only names no algorithm entry of this protocol: got sac; its entries are dqn, ppo" in err
+    assert "Traceback" not in err

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 from support.synthetic_store import build
 
+from es_bench.protocols.results import stats
 from es_bench.protocols.results.leaderboard import SOURCES_FILENAME, env_slug, write_leaderboards
 
 REPO = Path(__file__).resolve().parents[3]
@@ -22,6 +23,13 @@ def boards(tmp_path_factory):
     ]
     out = root / "leaderboards"
     return dirs, out, write_leaderboards(dirs, out)
+
+
+def _coverage_mark(seeds: int) -> str:
+    """The '(NN% CI)' mark the tables put after an IQM interval of this many seeds."""
+    coverage = stats.measured_coverage("iqm", "order_statistic", seeds)
+    assert coverage is not None and coverage < stats.ACCEPTED_COVERAGE  # 4 seeds: marked
+    return f" ({int(100 * coverage)}% CI)"
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:
@@ -52,7 +60,8 @@ def test_table_rows_ranked_with_provenance(boards):
     rows = [line for line in text.splitlines() if line.startswith("| ") and line[2].isdigit()]
     assert len(rows) == 8  # 4 configurations x 2 run directories
     labels = [r.split("|")[2].strip() for r in rows]
-    # ranked by median time to 25%: es[sigma=0.01] 25 s, es_dqn 50 s, dqn 85 s, sigma=0.1 never
+    # ranked by median env steps to 25%: es[sigma=0.01] 25,000, es_dqn 50,000, dqn 85,000,
+    # sigma=0.1 never
     assert labels == ["es[sigma=0.01]"] * 2 + ["es_dqn"] * 2 + ["dqn"] * 2 + ["es[sigma=0.1]"] * 2
     first = [c.strip() for c in rows[0].strip("|").split("|")]
     assert first == [
@@ -61,9 +70,12 @@ def test_table_rows_ranked_with_provenance(boards):
         "`flappy-a`",
         "100 s",
         "4",
-        "25 [10, 40]",
-        "25 [4/4]",
+        f"25 [10, 40]{_coverage_mark(4)}",
         "25,000 [4/4]",
+        "25 [4/4]",
+        "50 [4/4]",  # CPU seconds: 2 per training second
+        "≥ 5 (random-offset)",
+        "ok",
         "Synthetic CPU, 2 usable cores, 8 GiB, 2 parallel runs x 1 thread",
         "0.1.0",
         "`0123456789ab`",
@@ -71,6 +83,76 @@ def test_table_rows_ranked_with_provenance(boards):
     ]
     assert "not reached [1/4]" in rows[-1]
     assert "Hopper" not in text
+    assert "`random-offset`: random + 25% × (optimal − random)" in text
+    assert "crossing resolution" not in text  # no run recorded the evaluation before its crossing
+
+
+def _page(root: Path, **kw) -> tuple[str, list[list[str]]]:
+    run_dir = build(root / "runs" / "one", name="one", **kw)
+    (page, *_) = write_leaderboards([run_dir], root / "boards")
+    text = page.read_text(encoding="utf-8")
+    header = next(line for line in text.splitlines() if line.startswith("| rank |"))
+    titles = [c.strip() for c in header.strip("|").split("|")]
+    rows = [
+        dict(zip(titles, (c.strip() for c in line.strip("|").split("|")), strict=True))
+        for line in text.splitlines()
+        if line.startswith("| ") and line[2].isdigit()
+    ]
+    return text, rows
+
+
+def test_ranked_by_env_steps_not_seconds(tmp_path):
+    # es_dqn takes 50 s to 25% (es[sigma=0.01]: 25 s) but at 100 steps per second only 5,000
+    # env steps (es[sigma=0.01]: 25,000): it ranks first
+    _, rows = _page(tmp_path, steps_scale={"es_dqn": 0.1})
+    assert [r["algorithm"] for r in rows] == ["es_dqn", "es[sigma=0.01]", "dqn", "es[sigma=0.1]"]
+    assert rows[0]["time to 25% [env steps] median [n/N]"] == "5,000 [4/4]"
+    assert rows[0]["time to 25% [s] median [n/N]"] == "50 [4/4]"
+    assert rows[0]["time to 25% [CPU s] median [n/N]"] == "100 [4/4]"
+
+
+def test_dirty_and_contended_rows_are_marked(tmp_path):
+    # seeds 0 and 1 of dqn got half a core; 0.9 exactly is not contended
+    ratios = {("dqn", 0, 0): 0.5, ("dqn", 0, 1): 0.5, ("es", 0, 0): 0.9}
+    text, rows = _page(tmp_path, dirty=True, cpu_ratios=ratios)
+    by_label = {r["algorithm"]: r for r in rows}
+    assert by_label["dqn"]["conditions"] == "⚠ dirty tree; ⚠ contended [2/4 runs]"
+    assert by_label["es[sigma=0.01]"]["conditions"] == "⚠ dirty tree"
+    assert "`⚠ contended [n/N runs]`: n runs got less than 90% of a core" in text
+    _, clean = _page(tmp_path / "clean", record_conditions=True)
+    assert {r["conditions"] for r in clean} == {"ok"}
+
+
+def test_contended_from_the_stored_ratio(tmp_path):
+    # schema 2 stores cpu_wall_ratio; above, schema-1 runs had it computed from cpu_seconds
+    _, rows = _page(tmp_path, record_conditions=True, cpu_ratios={("es_dqn", 0, 3): 0.89})
+    assert {r["algorithm"]: r["conditions"] for r in rows}["es_dqn"] == "⚠ contended [1/4 runs]"
+
+
+def test_trivial_threshold_is_marked(tmp_path):
+    _, rows = _page(tmp_path, trivial=5.0)  # the 25% threshold is 5: at the trivial return
+    assert {r["25% threshold (definition)"] for r in rows} == {"≥ 5 (random-offset) ⚠ ≤ trivial 5"}
+    _, above = _page(tmp_path / "above", trivial=4.99)
+    assert {r["25% threshold (definition)"] for r in above} == {"≥ 5 (random-offset)"}
+
+
+def test_paper_definition_is_named(tmp_path):
+    text, rows = _page(tmp_path, definition="paper")
+    assert "`paper`: 25% × optimal, the paper's definition" in text
+    assert rows[0]["25% threshold (definition)"] == "≥ 5 (paper)"
+
+
+def test_resolution_column_when_recorded(tmp_path):
+    text, rows = _page(tmp_path, record_conditions=True)
+    by_label = {r["algorithm"]: r for r in rows}
+    column = "25% crossing resolution (largest gap)"
+    # es[sigma=0.01] crosses 5 at 50, 30, 20, 20 s (previous evaluation 10 s before): the
+    # coarsest is 20 s, (20 - 10) / 20 = 50%
+    assert by_label["es[sigma=0.01]"][column] == "≤ 50% [4 crossings]"
+    # dqn crosses at 100, 90, 80, 70 s: (70 - 60) / 70
+    assert by_label["dqn"][column] == "≤ 14.3% [4 crossings]"
+    assert by_label["es[sigma=0.1]"][column] == "≤ 50% [1 crossing]"
+    assert "Crossing resolution: the largest (steps − steps of the evaluation before) / steps" in text
 
 
 def test_regenerating_gives_identical_files(boards, tmp_path):

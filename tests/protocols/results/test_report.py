@@ -9,8 +9,12 @@ from matplotlib import image as mpimg
 from support.synthetic_store import build
 
 from es_bench.errors import ConfigError
+from es_bench.protocols.results import stats
 from es_bench.protocols.results.report import write_report
 from es_bench.protocols.store import RunRecord, Store
+
+MARK_4 = f" ({int(100 * stats.measured_coverage('iqm', 'order_statistic', 4))}% CI)"
+"""The coverage mark after an IQM interval over 4 seeds (measured coverage below 93%)."""
 
 
 @pytest.fixture(scope="module")
@@ -47,10 +51,10 @@ def test_time_to_threshold_table(report):
 def test_final_return_table(report):
     text = report[2]
     # IQM of 4 = mean of the middle two: (20+30)/2 = 25, (1+2)/2 = 1.5, (6+7)/2 = 6.5
-    assert "| es[sigma=0.01] | 100 s | 4 | 25 [10, 40] |" in text
-    assert "| es[sigma=0.1] | 100 s | 4 | 1.5 [0, 30] |" in text
-    assert "| dqn | 100 s | 4 | 6.5 [5, 8] |" in text
-    assert "| es_dqn | 100 s (incl. ES pretraining 20,000 steps) | 4 | 10.5 [9, 12] |" in text
+    assert f"| es[sigma=0.01] | 100 s | 4 | 25 [10, 40]{MARK_4} |" in text
+    assert f"| es[sigma=0.1] | 100 s | 4 | 1.5 [0, 30]{MARK_4} |" in text
+    assert f"| dqn | 100 s | 4 | 6.5 [5, 8]{MARK_4} |" in text
+    assert f"| es_dqn | 100 s (incl. ES pretraining 20,000 steps) | 4 | 10.5 [9, 12]{MARK_4} |" in text
 
 
 def test_probability_of_improvement(report):
@@ -61,8 +65,9 @@ def test_probability_of_improvement(report):
     row = next(line for line in text.splitlines() if line.startswith("| es_dqn | dqn |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[2] == "20 s, 20,000 steps"
-    assert cells[3] == "1 [1, 1]"
-    assert cells[4] == "1 [1, 1]" and cells[5] == "1 [1, 1]"
+    # Newcombe score interval of 16/16 pairs at 4 vs 4 seeds: [0.582, 1], not the bootstrap's [1, 1]
+    assert cells[3].startswith("1 [0.582, 1]")
+    assert cells[4].startswith("1 [0.582, 1]") and cells[5].startswith("1 [0.582, 1]")
     assert cells[6].startswith("0.875 [") and cells[7].startswith("0.875 [")
 
 

@@ -40,7 +40,7 @@ class TestIQM:
 
 class TestBootstrap:
     def test_single_value_degenerate(self):
-        est = stats.iqm_ci([3.0])
+        est = stats.bootstrap_ci([3.0])
         assert (est.value, est.low, est.high) == (3.0, 3.0, 3.0)
 
     def test_two_values_mean(self):
@@ -60,12 +60,14 @@ class TestBootstrap:
 
     def test_reproducible_with_seed(self):
         x = np.random.default_rng(5).normal(size=10)
-        a = stats.iqm_ci(x, rng=7)
-        b = stats.iqm_ci(x, rng=7)
-        c = stats.iqm_ci(x, rng=8)
+        a = stats.iqm_ci(x, method="percentile_bootstrap", rng=7)
+        b = stats.iqm_ci(x, method="percentile_bootstrap", rng=7)
+        c = stats.iqm_ci(x, method="percentile_bootstrap", rng=8)
         assert a == b
         assert a != c
         assert a.low <= a.value <= a.high
+        # its measured coverage travels with it (10 seeds, from the committed table)
+        assert a.coverage == stats.measured_coverage("iqm", "percentile_bootstrap", 10)
 
     def test_infinite_values_do_not_produce_nan(self):
         est = stats.bootstrap_ci([1.0, 2.0, math.inf], np.median, rng=0)
@@ -77,11 +79,21 @@ class TestBootstrap:
             stats.iqm_ci([1.0, math.nan])
         with pytest.raises(ValueError, match="confidence_level"):
             stats.iqm_ci([1.0], confidence_level=1.5)
+        with pytest.raises(ValueError, match="unknown IQM interval method 'bca'"):
+            stats.iqm_ci([1.0, 2.0], method="bca")
 
     def test_empty_is_nan_and_formats(self):
         est = stats.iqm_ci([])
         assert math.isnan(est.value) and est.format() == "n/a"
-        assert stats.Estimate(12.345, 10.0, 14.5).format(3) == "12.3 [10, 14.5]"
+        assert stats.Estimate(12.345, 10.0, 14.5, coverage=0.95).format(3) == "12.3 [10, 14.5]"
+
+    def test_format_says_when_coverage_falls_short(self):
+        # 0.93 is accepted; below it the measured coverage, rounded down, follows the interval
+        assert stats.Estimate(2.0, 1.0, 3.0, coverage=0.93).format() == "2 [1, 3]"
+        assert stats.Estimate(2.0, 1.0, 3.0, coverage=0.9299).format() == "2 [1, 3] (92% CI)"
+        assert stats.Estimate(1.8, 0.8, 2.8, coverage=0.5).format() == "1.8 [0.8, 2.8] (50% CI)"
+        assert stats.Estimate(2.0, 1.0, 3.0).format() == "2 [1, 3] (coverage not measured)"
+        assert stats.Estimate(3.0, math.nan, math.nan).format() == "3 (no CI)"
 
     def test_format_number(self):
         assert stats.format_number(1500.0) == "1,500"  # whole numbers >= 1000: env steps
@@ -89,6 +101,96 @@ class TestBootstrap:
         assert stats.format_number(25000.4) == "25,000"
         assert stats.format_number(0.000123) == "0.000123"
         assert stats.format_number(math.inf) == "∞" and stats.format_number(math.nan) == "n/a"
+
+
+class TestOrderStatisticInterval:
+    def test_ranks_hand_computed(self):
+        # j grows when P(Bin(n, 1/2) <= j) <= 0.025: n=9: P(<=1) = 10/512 = 0.0195 -> j=2,
+        # P(<=2) = 46/512 = 0.090 stops; n=12: P(<=2) = 79/4096 = 0.0193 -> 3, P(<=3) = 0.073;
+        # n=20: P(<=5) = 21700/2^20 = 0.0207 -> 6, P(<=6) = 0.0577; n<=8: P(<=1) >= 9/256 -> 1
+        assert [stats.order_statistic_rank(n) for n in range(1, 9)] == [1] * 8
+        assert (stats.order_statistic_rank(9), stats.order_statistic_rank(11)) == (2, 2)
+        assert (stats.order_statistic_rank(12), stats.order_statistic_rank(20)) == (3, 6)
+        # at 90% the tail is 0.05: n=8, P(<=1) = 9/256 = 0.035 -> j=2 (P(<=2) = 37/256 stops)
+        assert stats.order_statistic_rank(8, confidence_level=0.90) == 2
+        with pytest.raises(ValueError, match="n must be >= 1"):
+            stats.order_statistic_rank(0)
+
+    def test_interval_is_the_range_at_five_and_drops_one_each_end_at_ten(self):
+        est = stats.iqm_ci([100.0, 2, 1, 4, 3])
+        assert (est.value, est.low, est.high) == (3.0, 1.0, 100.0)
+        x = np.random.default_rng(3).permutation(np.arange(10.0))
+        est = stats.iqm_ci(x)
+        # n=10: IQM = mean of 2..7 = 4.5; j=2 -> [x_(2), x_(9)] = [1, 8]
+        assert (est.value, est.low, est.high) == (4.5, 1.0, 8.0)
+
+    def test_vectorised_matches_one_at_a_time(self):
+        x = np.random.default_rng(0).lognormal(size=(7, 12))
+        low, high = stats.order_statistic_interval(x, axis=1)
+        for row, lo, hi in zip(x, low, high, strict=True):
+            est = stats.iqm_ci(row)
+            assert (est.low, est.high) == (lo, hi)
+            assert est.low <= est.value <= est.high
+        low_t, high_t = stats.order_statistic_interval(x.T, axis=0)
+        np.testing.assert_array_equal(low_t, low)
+        np.testing.assert_array_equal(high_t, high)
+
+    def test_deterministic_and_carries_its_measured_coverage(self):
+        x = [3.0, 9.0, 4.0, 7.0, 5.0]
+        a = stats.iqm_ci(x)
+        assert a == stats.iqm_ci(x, rng=123)  # no resampling: the seed is irrelevant
+        assert a.coverage == stats.measured_coverage("iqm", "order_statistic", 5)
+        assert a.coverage is not None and 0.0 < a.coverage <= 1.0
+
+    def test_one_value_has_no_interval_and_strata_are_refused(self):
+        est = stats.iqm_ci([3.0])
+        assert est.value == 3.0 and math.isnan(est.low) and est.format() == "3 (no CI)"
+        with pytest.raises(ValueError, match="order-statistic interval needs one sample; got 2 strata"):
+            stats.iqm_ci([[1.0, 2.0], [3.0, 4.0]])
+        est = stats.iqm_ci([[0.0, 0, 0], [10.0, 10, 10]], method="percentile_bootstrap")
+        assert (est.value, est.low, est.high) == (5.0, 5.0, 5.0)
+
+    def test_measured_coverage_lookup(self):
+        table = stats.coverage_table()
+        per_dist = table["iqm"]["methods"]["order_statistic"]["coverage"]
+        assert stats.measured_coverage("iqm", "order_statistic", 5) == min(r["5"] for r in per_dist.values())
+        assert stats.measured_coverage("iqm", "order_statistic", 500) is None  # not simulated
+        assert stats.measured_coverage("iqm", "order_statistic", 5, confidence_level=0.9) is None
+        assert stats.measured_coverage("iqm", "no_such_method", 5) is None
+        assert stats.iqm_ci(np.arange(500.0)).format().endswith("(coverage not measured)")
+
+
+class TestCommonHorizon:
+    def test_hand_computed(self):
+        # X reached at 10, 30, 50; Y reached at 20 and 35, and one run stopped at 40 unreached:
+        # the horizon is 40, so X's crossing at 50 counts as not reached there
+        x = ([10.0, 30.0, 50.0], [True, True, True])
+        y = ([20.0, 40.0, 35.0], [True, False, True])
+        h = stats.common_horizon(x, y)
+        assert h == 40.0
+        np.testing.assert_array_equal(stats.truncate_at_horizon(*x, h), [10, 30, math.inf])
+        np.testing.assert_array_equal(stats.truncate_at_horizon(*y, h), [20, math.inf, 35])
+
+    def test_probability_of_improvement_at_the_horizon(self):
+        # at the horizon 40: X = 10, 30, inf; Y = 20, inf, 35 (lower is better)
+        # 10 beats all three (3); 30 loses to 20, beats inf and 35 (2); inf loses to 20 and 35
+        # and ties inf (0.5) -> 5.5 / 9. Without the horizon X's 50 would "beat" Y's run that
+        # stopped at 40, giving 6 / 9.
+        x = stats.truncate_at_horizon([10.0, 30.0, 50.0], [True] * 3, 40.0)
+        y = stats.truncate_at_horizon([20.0, 40.0, 35.0], [True, False, True], 40.0)
+        assert stats.probability_of_improvement(x, y, lower_is_better=True) == pytest.approx(5.5 / 9)
+        naive = stats.probability_of_improvement([10, 30, 50], [20, math.inf, 35], lower_is_better=True)
+        assert naive == pytest.approx(6 / 9)
+
+    def test_no_censored_run_means_no_truncation(self):
+        assert stats.common_horizon(([5.0, 7.0], [True, True])) == math.inf
+        np.testing.assert_array_equal(stats.truncate_at_horizon([5.0, 7.0], [True, True], math.inf), [5, 7])
+        # a run reaching the threshold exactly at the horizon has reached it
+        np.testing.assert_array_equal(
+            stats.truncate_at_horizon([7.0, 7.0], [True, False], 7.0), [7, math.inf]
+        )
+        with pytest.raises(ValueError, match="differ in length"):
+            stats.common_horizon(([1.0, 2.0], [True]))
 
 
 class TestTimeToThreshold:
@@ -167,15 +269,74 @@ class TestProbabilityOfImprovement:
         # stratum 1: 1 > 0 -> 1; stratum 2: 2 < 3 -> 0; mean 0.5
         assert stats.probability_of_improvement([[1.0], [2.0]], [[0.0], [3.0]]) == 0.5
 
-    def test_ci(self):
-        est = stats.probability_of_improvement_ci([5.0, 6, 7], [1.0, 2, 3], rng=0)
-        assert (est.value, est.low, est.high) == (1.0, 1.0, 1.0)
+    def test_ci_all_pairs_won(self):
+        # 3 vs 3, every pair won: theta = 1, upper bound 1; the lower bound solves
+        # (1 - t)^2 = z^2 V(t), V from Hanley-McNeil with N* = 3 (checked in TestNewcombe)
+        est = stats.probability_of_improvement_ci([5.0, 6, 7], [1.0, 2, 3])
+        low, _ = stats.newcombe_interval(1.0, 3, 3)
+        assert (est.value, est.low, est.high) == (1.0, float(low), 1.0)
+        assert 0.4 < est.low < 0.7  # not the bootstrap's degenerate [1, 1]
+        assert est.coverage == stats.measured_coverage("probability_of_improvement", "newcombe", 3, 3)
+
+    def test_ci_deterministic_and_bootstrap_still_available(self):
         x = np.random.default_rng(0).normal(0.5, 1, size=8)
         y = np.random.default_rng(1).normal(0.0, 1, size=8)
-        a = stats.probability_of_improvement_ci(x, y, rng=3)
-        assert a == stats.probability_of_improvement_ci(x, y, rng=3)
+        a = stats.probability_of_improvement_ci(x, y)
+        assert a == stats.probability_of_improvement_ci(x, y, rng=99)
         assert 0.0 <= a.low <= a.value <= a.high <= 1.0
+        b = stats.probability_of_improvement_ci(x, y, method="percentile_bootstrap", rng=3)
+        assert b == stats.probability_of_improvement_ci(x, y, method="percentile_bootstrap", rng=3)
+        assert b.value == a.value
+        strata = stats.probability_of_improvement_ci(
+            [[1.0, 2], [3.0, 4]], [[0.0, 1], [5.0, 6]], method="percentile_bootstrap"
+        )
+        assert strata.value == pytest.approx(0.5 * (3.5 / 4) + 0.5 * 0.0)
+        with pytest.raises(ValueError, match="Newcombe's interval is for one stratum; got 2 strata"):
+            stats.probability_of_improvement_ci([[1.0, 2], [3.0, 4]], [[0.0, 1], [5.0, 6]])
 
     def test_mismatched_strata(self):
         with pytest.raises(ValueError, match="strata"):
             stats.probability_of_improvement([[1.0], [2.0]], [[0.0]])
+
+
+class TestNewcombe:
+    def test_one_run_each_is_wilsons_interval_for_one_trial(self):
+        # m = n = 1: N* = 1, so V(t) = t (1 - t): the Wilson score interval of 1 success in 1
+        # trial, lower bound 1 / (1 + z^2) = 1 / (1 + 1.959964^2) = 0.206543
+        low, high = stats.newcombe_interval(1.0, 1, 1)
+        assert float(low) == pytest.approx(1 / (1 + 1.959963984540054**2), abs=1e-12)
+        assert float(high) == 1.0
+        wilson = stats.success_rate(1, 1)
+        assert float(low) == pytest.approx(wilson.low, abs=1e-9)
+
+    @pytest.mark.parametrize(("theta", "m", "n"), [(1.0, 5, 5), (0.5, 5, 5), (0.75, 3, 7), (0.0, 10, 10)])
+    def test_bounds_are_the_roots_of_the_score_equation(self, theta, m, n):
+        # (theta_hat - t)^2 = z^2 V(t) multiplied by (2 - t)(1 + t) is a quartic in t; its real
+        # roots in [0, 1] on either side of theta_hat are the bounds
+        z2 = 1.959963984540054**2
+        half = (m + n) / 2
+        P = np.polynomial.Polynomial
+        t = P([0, 1])
+        lhs = (theta - t) ** 2 * (2 - t) * (1 + t)
+        rhs = z2 / (m * n) * t * (1 - t) * ((2 - t) * (1 + t) + (half - 1) * (1 + 2 * t - 2 * t**2))
+        roots = [r.real for r in (lhs - rhs).roots() if abs(r.imag) < 1e-9 and -1e-9 <= r.real <= 1 + 1e-9]
+        low, high = stats.newcombe_interval(theta, m, n)
+        expect_low = 0.0 if theta == 0 else max(r for r in roots if r < theta - 1e-12)
+        expect_high = 1.0 if theta == 1 else min(r for r in roots if r > theta + 1e-12)
+        assert float(low) == pytest.approx(expect_low, abs=1e-10)
+        assert float(high) == pytest.approx(expect_high, abs=1e-10)
+
+    def test_symmetric_and_vectorised(self):
+        thetas = np.linspace(0, 1, 21)
+        low, high = stats.newcombe_interval(thetas, 4, 6)
+        low_r, high_r = stats.newcombe_interval(1 - thetas, 6, 4)
+        np.testing.assert_allclose(low, 1 - high_r, atol=1e-12)
+        np.testing.assert_allclose(high, 1 - low_r, atol=1e-12)
+        assert (low <= thetas).all() and (thetas <= high).all()
+        assert (np.diff(low) > 0).all() and (np.diff(high) > 0).all()
+
+    def test_rejects_bad_input(self):
+        with pytest.raises(ValueError, match="at least one run"):
+            stats.newcombe_interval(0.5, 0, 3)
+        with pytest.raises(ValueError, match=r"\[0, 1\]"):
+            stats.newcombe_interval(1.5, 3, 3)

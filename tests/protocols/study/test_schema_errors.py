@@ -98,6 +98,60 @@ BAD = [
         _sub("every_steps: 300,", "every_steps: 300, every_seconds: 5,"),
         ":5: eval: give exactly one of every_steps and every_seconds",
     ),
+    (
+        "eval-geometric-and-steps",
+        _sub("every_steps: 300,", "every_steps: 300, first_steps: 100,"),
+        ":5: eval: give exactly one of every_steps and every_seconds (or first_steps for a geometric",
+    ),
+    (
+        "eval-ratio-too-small",
+        _sub("every_steps: 300,", "first_steps: 100, ratio: 1.0,"),
+        ":5: eval.ratio: ratio must be a finite number > 1, got 1.0; e.g. 1.25",
+    ),
+    (
+        "eval-ratio-not-a-number",
+        _sub("every_steps: 300,", "first_steps: 100, ratio: fast,"),
+        ":5: eval.ratio: expected a number, got 'fast'",
+    ),
+    (
+        "eval-ratio-without-first",
+        _sub("every_steps: 300,", "every_steps: 300, ratio: 1.5,"),
+        ":5: eval: ratio belongs to the geometric schedule: give first_steps with it",
+    ),
+    (
+        "eval-gap-without-first",
+        _sub("every_steps: 300,", "every_seconds: 5, max_gap_steps: 1000,"),
+        ":5: eval: max_gap_steps belongs to the geometric schedule",
+    ),
+    (
+        "eval-negative-gap",
+        _sub("every_steps: 300,", "first_steps: 100, max_gap_steps: 0,"),
+        ":5: eval.max_gap_steps: must be > 0, got 0",
+    ),
+    (
+        "eval-first-steps-zero",
+        _sub("every_steps: 300,", "first_steps: 0,"),
+        ":5: eval.first_steps: must be > 0, got 0",
+    ),
+    (
+        "threshold-definition",
+        _sub("threshold: {fractions:", "threshold: {definition: papers, fractions:"),
+        ":6: threshold.definition: expected one of 'random_offset' or 'paper', got 'papers'",
+    ),
+    (
+        "threshold-paper-negative-optimal",
+        _sub(
+            "threshold: {fractions: [0.05, 0.25], reference: {random: 20, optimal: 500}}",
+            "threshold: {definition: paper, fractions: [0.25], reference: {random: -20, optimal: -5}}",
+        ),
+        "threshold.reference: definition: paper takes fraction x optimal, which needs a positive "
+        "optimal return, got optimal -5",
+    ),
+    (
+        "threshold-trivial-not-a-number",
+        _sub("optimal: 500}", "optimal: 500, trivial: lots}"),
+        ":6: threshold.reference.trivial: expected a number, got 'lots'",
+    ),
     ("duplicate-seeds", _sub("seeds: [0, 1]", "seeds: [0, 0]"), "seeds: seeds must be distinct"),
     (
         "fraction-range",
@@ -222,6 +276,20 @@ def test_valid_base(tmp_path, capsys):
     assert "ppo: PPO, 2 grid point(s) x 2 seed(s)" in out
 
 
+def test_geometric_schedule_and_paper_definition(tmp_path, capsys):
+    text = _sub("every_steps: 300,", "first_steps: 100, ratio: 1.5, max_gap_steps: 200,")
+    text = _sub("threshold: {fractions:", "threshold: {definition: paper, fractions:", text)
+    loaded = load_protocol(write(tmp_path, text))
+    ev = loaded.protocol.eval
+    assert (ev.every_steps, ev.first_steps, ev.ratio, ev.max_gap_steps) == (None, 100, 1.5, 200)
+    assert loaded.protocol.threshold.definition == "paper"
+    assert main(["validate", str(write(tmp_path, text))]) == 0
+    # paper: fraction x optimal = 0.05 x 500 and 0.25 x 500 (not 20 + f x 480)
+    assert "thresholds (fraction -> return): 0.05 -> 25.00, 0.25 -> 125.00" in capsys.readouterr().out
+    default_ratio = load_protocol(write(tmp_path, _sub("every_steps: 300,", "first_steps: 100,")))
+    assert default_ratio.protocol.eval.ratio == 1.25
+
+
 def test_yaml_floats_and_algo_case(tmp_path):
     text = _sub("learning_rate: [3.0e-4, 1.0e-3]", "learning_rate: [3e-4, 1e-3]")
     text = _sub("algo: PPO", "algo: ppo", text)
@@ -229,3 +297,13 @@ def test_yaml_floats_and_algo_case(tmp_path):
     ppo = loaded.protocol.algorithms["ppo"]
     assert ppo.grid["learning_rate"] == [3e-4, 1e-3]
     assert ppo.algo == "PPO"
+
+
+def test_prefill_epsilon_needs_prefill_steps(tmp_path):
+    base = "pretrain: {from: es, timesteps: 1000}"
+    text = ES_BASE.replace(base, "pretrain: {from: es, timesteps: 1000, prefill_epsilon: 0}")
+    with pytest.raises(ProtocolError, match="prefill_epsilon is the exploration of the replay-buffer"):
+        load_protocol(write(tmp_path, text))
+    bad = ES_BASE.replace(base, "pretrain: {from: es, timesteps: 1000, prefill_steps: 8, prefill_epsilon: 2}")
+    with pytest.raises(ProtocolError, match="prefill_epsilon"):
+        load_protocol(write(tmp_path, bad))
