@@ -19,7 +19,7 @@
 #   1000-agent-step episode cap (the paper's env had none).
 # - Network: "two hidden layers of 64 units each and Tanh activation functions" (paper) for ES
 #   and every DQN, so that ES weights transfer (zoo's DQNs use 256x256 ReLU).
-# - Seeds: not stated; 5. The sigma grid of ES: the paper discusses robustness to
+# - Seeds: not stated; 10. The sigma grid of ES: the paper discusses robustness to
 #   hyperparameters and ES runs are cheap, so ES also runs at sigma 0.01 and 0.1.
 #
 # Cost of the original code's DQN update schedule (train_freq 1, gradient_steps 16): with the
@@ -31,18 +31,20 @@
 # dqn_paper and es_dqn_paper therefore keep the literal schedule but stop after 900 s of
 # training (budget.seconds: about 250,000 env steps on a free core); their epsilon schedule
 # still runs over the paper's 1M steps, so it ends (at 100,000 steps) inside that budget.
-# dqn_tuned costs 0.53 ms per env step (9 minutes per 1M steps). A 1-seed check on the same
-# VM (150 s budget, heavily loaded): dqn_tuned reached 25% of optimal after 40,000 env steps,
-# es_dqn after 230,000 (its 200,000 ES steps and 10,000 prefill steps included; ES alone was
-# at 35.8 then), and es_dqn_paper's first evaluation after the transfer scored 1.9 where its
-# ES policy scored 35.8 (fresh output layer), es_dqn's 35.8 (exact transfer).
+# dqn_tuned's learning rate and update rate come from the tuning store
+# (protocols/campaign/flappy_tuning.yaml: a 3 x 3 grid of learning rate x gradient steps, 2
+# tuning seeds, 300k steps; `python scripts/select_tuned.py campaign/stores/flappy-tuning
+# --entry dqn` applies its rule): learning rate 1e-3 with 4 updates per 8 transitions reached
+# 25% after a median 19,004 env steps; every one of the 9 grid points reached it on both seeds.
+# Its cost: 1.15 CPU ms per env step (about 19 CPU minutes per 1M-step run), measured there.
 #
-# Cost on a 2-core machine (2 runs at a time): about 2.5 hours, estimated from the costs above
-# (not run in full), 1.5 of them for the ten *_paper runs.
+# Cost of the whole protocol on the 2-core VM: about 13 CPU hours (ES 30 runs: 10 minutes;
+# dqn_tuned 10 x 19 min; es_dqn 20 x 20 min; dqn_paper and es_dqn_paper 30 x 15 min), run as
+# the campaign's stages (`es-bench run --only ...`, campaign/README.md).
 name: paper-flappy
-description: The paper's Flappy Bird protocol, ES vs DQN vs ES->DQN (paper and tuned DQN), 1M steps, 5 seeds.
+description: The paper's Flappy Bird protocol, ES vs DQN vs ES->DQN (paper and tuned DQN), 1M steps, 10 seeds.
 env: {id: FlappyBird-v0}
-seeds: [0, 1, 2, 3, 4]
+seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 budget: {timesteps: 1_000_000}
 # Evaluations on a geometric env-step schedule (1000, then x1.15, gaps at most 50,000 steps):
 # every crossing is measured to within 15% of its step count (plus one ES generation).
@@ -115,14 +117,14 @@ algorithms:
     policy: MlpPolicy                    # source: paper
     n_envs: 8                            # source: paper (8 envs; zoo: 1)
     hyperparams:
-      learning_rate: 5.0e-4              # source: ours (zoo: 6.3e-4)
+      learning_rate: 1.0e-3              # source: tuning (campaign/stores/flappy-tuning; zoo: 6.3e-4)
       buffer_size: 50_000                # source: zoo
       learning_starts: 1000              # source: ours (zoo: 0)
       batch_size: 64                     # source: ours (zoo: 128)
       tau: 1.0                           # source: zoo (SB3's default)
       gamma: 0.99                        # source: zoo
-      train_freq: 1                      # source: ours: 2 updates per 8-env step, one
-      gradient_steps: 2                  #   update per 4 transitions (zoo: train_freq 4)
+      train_freq: 1                      # source: ours (one vector step of the 8 envs)
+      gradient_steps: 4                  # source: tuning: 4 updates per 8 transitions (zoo: 1 per 4)
       replay_buffer_class: null          # source: zoo
       replay_buffer_kwargs: null         # source: zoo
       optimize_memory_usage: false       # source: zoo
@@ -142,8 +144,10 @@ algorithms:
     budget: {timesteps: 1_000_000, seconds: 900}   # as dqn_paper (after the ES phase)
     pretrain:
       from: es                           # the es entry's base hyperparameters (sigma 0.05)
-      timesteps: 200_000                 # source: ours (the paper: "after training"; the code
-                                         #   transferred a candidate of generation 1266 of 3000)
+      timesteps: 200_000                 # source: ours; grid below: a short phase (200k) and
+                                         #   one at ES's plateau (1M, ES's whole budget; the paper
+                                         #   transferred after about 193 s of ES, a candidate of
+                                         #   generation 1266 of 3000 in the code)
       counts_toward_budget: false        # source: paper (DQN then trained its full budget)
       fine_tune_defaults: false          # source: paper (every DQN argument below)
       prefill_steps: 10_000              # source: code (10k warm-up steps of the pretrained
@@ -171,6 +175,7 @@ algorithms:
       exploration_final_eps: 0.0001      # source: code
       max_grad_norm: 10                  # source: code
     policy_kwargs: {net_arch: [64, 64], activation_fn: Tanh}   # source: paper (the ES network)
+    grid: {pretrain.timesteps: [200_000, 1_000_000]}   # source: ours (short, plateau)
 
   es_dqn:
     label: es->dqn
@@ -179,9 +184,10 @@ algorithms:
     n_envs: 8                            # source: as dqn_tuned
     pretrain:
       from: es                           # the es entry's base hyperparameters (sigma 0.05)
-      timesteps: 200_000                 # source: ours, as es_dqn_paper
-      counts_toward_budget: true         # source: ours (ES steps count: 1M steps in all, as
-                                         #   every other entry; the ES time is charged anyway)
+      timesteps: 200_000                 # source: ours, as es_dqn_paper (grid below)
+      counts_toward_budget: false        # source: paper, as es_dqn_paper (a 1M-step ES phase
+                                         #   would leave a shared 1M budget nothing); the ES
+                                         #   steps and seconds are charged to the crossings
       fine_tune_defaults: false          # every DQN argument is below (the exploration values
                                          #   are what fine_tune_defaults: true would set)
       prefill_steps: 10_000              # source: code (the pretrained policy fills the buffer)
@@ -191,14 +197,14 @@ algorithms:
                                          #   q_net_target: the DQN starts as the ES policy)
         update_obs_stats: false          # source: ours (frozen ES statistics)
     hyperparams:
-      learning_rate: 5.0e-4              # source: as dqn_tuned (1e-4 was slower in the check)
+      learning_rate: 1.0e-3              # source: as dqn_tuned
       buffer_size: 50_000                # source: as dqn_tuned
       learning_starts: 0                 # source: ours (the prefilled buffer is the warm-up)
       batch_size: 64                     # source: as dqn_tuned
       tau: 1.0                           # source: as dqn_tuned
       gamma: 0.99                        # source: as dqn_tuned
       train_freq: 1                      # source: as dqn_tuned
-      gradient_steps: 2                  # source: as dqn_tuned
+      gradient_steps: 4                  # source: as dqn_tuned
       replay_buffer_class: null          # source: as dqn_tuned
       replay_buffer_kwargs: null         # source: as dqn_tuned
       optimize_memory_usage: false       # source: as dqn_tuned
@@ -209,3 +215,4 @@ algorithms:
       exploration_final_eps: 0.05        #   first step, with SB3's final epsilon)
       max_grad_norm: 10                  # source: as dqn_tuned
     policy_kwargs: {net_arch: [64, 64], activation_fn: Tanh}   # source: paper (the ES network)
+    grid: {pretrain.timesteps: [200_000, 1_000_000]}   # source: ours (short, plateau)
