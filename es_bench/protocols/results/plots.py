@@ -457,12 +457,12 @@ def _draw_grid_point(ax: Axes, i: int, p: GridPoint, color: ColorType, top: floa
         markerfacecolor="none",
         markersize=5,
     )
-    med = stats.median_time_to_threshold(np.where(cens, math.inf, values))
-    # censored values (times): the censored median; uncensored ones (returns): the IQM
-    level = med.median if counts else stats.iqm(values)
+    # censored values (times): the censored median; uncensored ones (returns, maybe < 0): the IQM
+    med = stats.median_time_to_threshold(np.where(cens, math.inf, values)) if counts else None
+    level = med.median if med is not None else stats.iqm(values)
     if math.isfinite(level):
         ax.plot([i - 0.28, i + 0.28], [level, level], color=color, linewidth=2.0)
-    if counts:
+    if med is not None:
         ax.annotate(
             f"{med.n_success}/{med.n_total}",
             xy=(i, top),

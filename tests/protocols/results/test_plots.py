@@ -96,6 +96,16 @@ def test_grid_robustness_with_censored_config(tmp_path):
     assert p.read_bytes() == again.read_bytes()
 
 
+def test_grid_robustness_of_negative_final_returns(tmp_path):
+    """Final returns can be negative (Flappy's trivial return is -0.2): drawn, not refused."""
+    points = [
+        plots.GridPoint("es", "sigma=0.01", [-0.2, -0.2, 19.8], [False] * 3),
+        plots.GridPoint("es", "sigma=0.05", [37.5, 56.4, 80.0], [False] * 3),
+    ]
+    p = plots.plot_grid_robustness(points, tmp_path / "r.png", ylabel="return", show_counts=False)
+    assert p.read_bytes().startswith(PNG_SIGNATURE)
+
+
 def test_empty_plot_still_writes(tmp_path):
     p = plots.plot_learning_curves([], tmp_path / "empty", xlabel="x")
     assert p.suffix == ".png" and p.read_bytes().startswith(PNG_SIGNATURE)
