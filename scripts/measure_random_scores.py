@@ -46,6 +46,7 @@ import gymnasium as gym
 import numpy as np
 
 import es_bench
+from es_bench.envs.scores import ALIASES
 
 DATA = Path(__file__).resolve().parents[1] / "es_bench" / "envs" / "data"
 DEFAULT_OUTPUT = DATA / "random_scores.json"
@@ -115,7 +116,9 @@ def es_bench_env_ids() -> list[str]:
     return sorted(
         env_id
         for env_id, spec in gym.registry.items()
-        if isinstance(spec.entry_point, str) and spec.entry_point.startswith("es_bench.")
+        if isinstance(spec.entry_point, str)
+        and spec.entry_point.startswith("es_bench.")
+        and env_id not in ALIASES  # es_bench/FlappyBird-v0 shares FlappyBird-v0's scores
     )
 
 

@@ -19,15 +19,19 @@ the rest is here. Each generation (one ``learn`` iteration):
 
 Everything that determines the future (parameters, optimiser moments, both random generators,
 observation statistics, counters) is saved by :meth:`save`, so a model saved between
-generations and loaded again continues exactly as if it had never stopped.
+generations and loaded again continues exactly as if it had never stopped. es_bench's fields are
+saved as JSON and ``.npy`` arrays beside SB3's entries (:mod:`es_bench.algos.model_state`), never
+pickled; SB3's own part of the zip is its usual cloudpickle (docs/security.md).
 """
 
 from __future__ import annotations
 
 import io
+import json
 import pathlib
 import sys
 import time
+import zipfile
 from abc import abstractmethod
 from typing import Any, ClassVar, TypeVar
 
@@ -44,9 +48,11 @@ from stable_baselines3.common.callbacks import (
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.save_util import open_path
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import safe_mean
 
+from es_bench.algos import model_state
 from es_bench.algos.backends import (
     Backend,
     WorkerSetup,
@@ -58,13 +64,24 @@ from es_bench.algos.backends import (
 from es_bench.algos.batched import spec_from_policy
 from es_bench.algos.lanes import VECTORIZATION_MODES, EnvRecipe, recipe_for
 from es_bench.algos.policies import CnnPolicy, ESPolicy, MlpPolicy, check_spaces
-from es_bench.algos.rollouts import EvalSettings, EvalTask, PopulationResult
+from es_bench.algos.rollouts import EvalSettings, EvalTask, NonFiniteObservationError, PopulationResult
 from es_bench.algos.strategy import AskTellStrategy
 from es_bench.errors import ConfigError, bad_value
 
 SelfPopulationAlgorithm = TypeVar("SelfPopulationAlgorithm", bound="PopulationAlgorithm")
 
 _SEED_BOUND = 2**31 - 1
+_GIVE_A_MODEL = "give a file written by model.save(...)"
+#: Attributes rebuilt at run time, never saved.
+_RUNTIME_FIELDS = ("_backend", "_env_recipe", "_forward_spec")
+#: es_bench objects saved through their own arrays-and-JSON encodings (see ``model_state``).
+_OBJECT_FIELDS = ("es", "obs_rms", "_episode_rng")
+#: What the pickles of zips written before ``model_state.FORMAT`` must hold.
+_LEGACY_TYPES: dict[str, type] = {
+    "es": object,
+    "obs_rms": RunningMeanStd,
+    "_episode_rng": np.random.Generator,
+}
 
 
 class ESProgressBarCallback(ProgressBarCallback):
@@ -212,12 +229,12 @@ class PopulationAlgorithm(BaseAlgorithm):
         """
 
     def _excluded_save_params(self) -> list[str]:
-        return [
-            *super()._excluded_save_params(),
-            "_backend",
-            "_env_recipe",
-            "_forward_spec",
-        ]
+        """SB3's exclusions, the run-time attributes and every es_bench field (saved by :meth:`save`)."""
+        return [*super()._excluded_save_params(), *_RUNTIME_FIELDS, *self._es_bench_fields()]
+
+    def _es_bench_fields(self) -> list[str]:
+        """The attributes es_bench adds to SB3's (hyperparameters, strategy, statistics, generator)."""
+        return [n for n in vars(self) if n not in model_state.SB3_FIELDS and n not in _RUNTIME_FIELDS]
 
     # ------------------------------------------------------------------ parameters
     def get_flat_params(self) -> np.ndarray:
@@ -410,6 +427,11 @@ class PopulationAlgorithm(BaseAlgorithm):
         self.policy.set_flat_params(self.es.theta)
         moments = result.obs_moments()
         if moments is not None and self.obs_rms is not None:
+            if not (np.isfinite(moments[0]).all() and np.isfinite(moments[1]).all()):
+                raise NonFiniteObservationError(
+                    f"the observations of generation {self._n_updates} have a NaN/inf mean or variance; "
+                    "ES refuses to update its observation statistics with them: check the env's observations"
+                )
             self.obs_rms.update_from_moments(*moments)
         self.num_timesteps += result.env_steps
         self._n_updates += 1
@@ -449,7 +471,63 @@ class PopulationAlgorithm(BaseAlgorithm):
         self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
         self.logger.dump(step=self.num_timesteps)
 
-    # ------------------------------------------------------------------ loading
+    # ------------------------------------------------------------------ saving and loading
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: list[str] | None = None,
+        include: list[str] | None = None,
+    ) -> None:
+        """Save the model as SB3 does, with es_bench's own fields as JSON and ``.npy`` arrays.
+
+        SB3's part of the zip (``data``, ``policy.pth``, ...) is written by SB3; every field
+        es_bench adds (hyperparameters, the strategy's ``state_dict()``, the observation
+        statistics, the episode-seed generator) goes to ``es_bench/state.json`` and
+        ``es_bench/arrays/*.npy`` (see :mod:`es_bench.algos.model_state`), never to a pickle.
+
+        Raises:
+            ConfigError: If an es_bench field holds something that is neither JSON nor an array
+                (e.g. an object in ``backend_kwargs``); nothing is written then.
+        """
+        own = [n for n in self._es_bench_fields() if n not in set(exclude or ())]
+        fields = {n: getattr(self, n) for n in own if n not in _OBJECT_FIELDS}
+        objects = self._object_states([n for n in _OBJECT_FIELDS if n in own])
+        include = None if include is None else [n for n in include if n not in own]
+        buffer = io.BytesIO()
+        super().save(buffer, exclude=exclude, include=include)
+        model_state.append_state(buffer, fields, objects)
+        file = open_path(path, "w", verbose=0, suffix="zip")
+        try:
+            file.write(buffer.getvalue())
+        finally:
+            if isinstance(path, (str, pathlib.Path)):
+                file.close()
+
+    def _object_states(self, names: list[str]) -> dict[str, Any]:
+        encoders = {
+            "es": lambda: None if self.es is None else self.es.state_dict(),
+            "obs_rms": lambda: model_state.rms_state(self.obs_rms),
+            "_episode_rng": lambda: model_state.generator_state(self._episode_rng),
+        }
+        return {n: encoders[n]() for n in names}
+
+    def _restore_objects(self, states: dict[str, Any]) -> None:
+        """Put back :meth:`_object_states` (``None`` keeps what ``_setup_model`` built)."""
+        decoders = {
+            "es": lambda state: type(self.es).from_state_dict(state),
+            "obs_rms": model_state.rms_from_state,
+            "_episode_rng": model_state.generator_from_state,
+        }
+        for name, state in states.items():
+            if name not in decoders:
+                raise model_state.damaged(f"unknown object {name!r}")
+            if state is None:
+                continue
+            try:
+                setattr(self, name, decoders[name](state))
+            except (KeyError, TypeError, ValueError, AttributeError) as exc:
+                raise model_state.damaged(f"{name}: {' '.join(str(exc).split())}") from None
+
     @classmethod
     def load(  # type: ignore[override]
         cls: type[SelfPopulationAlgorithm],
@@ -465,26 +543,108 @@ class PopulationAlgorithm(BaseAlgorithm):
 
         The loaded model holds the exact parameters, Adam moments, random generator states and
         observation statistics, so ``learn(..., reset_num_timesteps=False)`` continues the run
-        bit-for-bit.
+        bit-for-bit. es_bench's fields are read from JSON and ``.npy`` entries without any
+        unpickling; zips of es_bench 0.1.0 (fields pickled in ``data``) are read with an unpickler
+        limited to the NumPy/SB3/es_bench classes they hold. SB3's own part of the zip (spaces,
+        policy class, schedules) is unpickled by SB3: load zips from trusted sources only.
+
+        Raises:
+            ConfigError: If the file is not a model zip, or its es_bench part is damaged or holds
+                pickles es_bench never writes.
         """
-        recipe = None
-        if env is not None:
-            mode = kwargs.get("vectorization_mode", "auto")
-            recipe = recipe_for(env, mode)
-            if isinstance(env, str):
-                env = gym.make(env)
+        raw = _read_bytes(path)
+        sb3_custom, before_setup, after_load = _saved_es_bench_state(raw, custom_objects)
+        given_env = env
+        if isinstance(env, str):
+            env = gym.make(env)
         model = super().load(
-            path,
+            io.BytesIO(raw),
             env=env,
             device=device,
-            custom_objects=custom_objects,
+            custom_objects=sb3_custom,
             print_system_info=print_system_info,
             force_reset=force_reset,
-            **kwargs,
+            **{**before_setup, **kwargs},
         )
-        model._env_recipe = recipe
+        model._restore_objects(after_load)
+        mode = model.vectorization_mode
+        model._env_recipe = recipe_for(given_env, mode) if given_env is not None else None
         model._backend = None
         return model
+
+
+def _read_bytes(path: str | pathlib.Path | io.BufferedIOBase) -> bytes:
+    """The whole model file (SB3's path rules: a missing ``.zip`` suffix is tried)."""
+    if not isinstance(path, (str, pathlib.Path)):
+        return path.read()
+    file = open_path(path, "r", verbose=0, suffix="zip")
+    try:
+        return file.read()
+    finally:
+        file.close()
+
+
+def _saved_es_bench_state(
+    raw: bytes, custom_objects: dict[str, Any] | None
+) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """Split a model zip's es_bench state by when it is put back, without unpickling it.
+
+    Returns:
+        ``(custom_objects for SB3, attributes set before _setup_model, objects set after load)``.
+        Every es_bench field SB3 would unpickle is replaced in SB3's ``custom_objects``, so SB3
+        unpickles only its own fields.
+    """
+    try:
+        with zipfile.ZipFile(io.BytesIO(raw)) as archive:
+            data = _data_json(archive)
+            state = model_state.read_state(archive)
+    except zipfile.BadZipFile as exc:
+        raise ConfigError(f"not a model zip ({exc}); {_GIVE_A_MODEL}") from None
+    user = dict(custom_objects or {})
+    pickled = [k for k, v in data.items() if k not in model_state.SB3_FIELDS and _is_pickle(v)]
+    sb3_custom = {**{k: None for k in pickled}, **user}
+    if state is None:  # written by es_bench 0.1.0: its fields are pickles in `data`
+        legacy = {
+            k: model_state.legacy_object(k, data[k], _LEGACY_TYPES.get(k, object))
+            for k in pickled
+            if k not in user
+        }
+        return sb3_custom, legacy, {}
+    if pickled:
+        raise ConfigError(
+            f"the model zip holds es_bench field(s) {', '.join(pickled)} as pickles in `data`, which "
+            "es_bench never writes; refusing to unpickle them: load only zips es_bench saved"
+        )
+    fields, objects = state
+    _check_state_names(fields, objects)
+    overrides = {k: v for k, v in user.items() if k in fields or k in objects}
+    after_load = {k: v for k, v in objects.items() if k not in user}
+    return sb3_custom, {**fields, **overrides}, after_load
+
+
+def _check_state_names(fields: dict[str, Any], objects: dict[str, Any]) -> None:
+    """es_bench's state may name only es_bench's attributes (never SB3's or run-time ones)."""
+    reserved = {*model_state.SB3_FIELDS, *_RUNTIME_FIELDS, *_OBJECT_FIELDS}
+    bad = sorted(k for k in fields if k in reserved or not k.isidentifier())
+    bad += sorted(k for k in objects if k not in _OBJECT_FIELDS)
+    if bad:
+        raise model_state.damaged(f"it names attributes that are not es_bench's to restore: {', '.join(bad)}")
+
+
+def _data_json(archive: zipfile.ZipFile) -> dict[str, Any]:
+    if "data" not in archive.namelist():
+        raise ConfigError(f"the model zip has no `data` entry; {_GIVE_A_MODEL}")
+    try:
+        data = json.loads(archive.read("data").decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise ConfigError(f"the model zip's `data` is not JSON ({exc}); {_GIVE_A_MODEL}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"the model zip's `data` is not a JSON object; {_GIVE_A_MODEL}")
+    return data
+
+
+def _is_pickle(item: Any) -> bool:
+    return isinstance(item, dict) and ":serialized:" in item
 
 
 __all__ = ["ESProgressBarCallback", "PopulationAlgorithm"]

@@ -15,7 +15,10 @@ Both return a :class:`PopulationResult`: returns and lengths per (candidate, epi
 number of env steps (sum of episode lengths: steps of idle lanes are reported separately and
 never counted as samples) and, when observation normalization is on, per-candidate observation
 moments. NaN or infinite returns raise :class:`~es_bench.errors.NonFiniteReturnError` naming the
-candidate and episode.
+candidate and episode; when observation statistics are collected, a NaN or infinite observation
+raises :class:`NonFiniteObservationError` naming the step, the lane, its candidate and episode
+(it would poison the running mean and variance). Float observations are checked once per chunk
+of :class:`ObsMoments`, on sums it computes anyway, so the check costs nothing per step.
 """
 
 from __future__ import annotations
@@ -29,7 +32,21 @@ from gymnasium import spaces
 
 from es_bench.algos.batched import BatchedForward
 from es_bench.algos.lanes import Lanes
-from es_bench.errors import NonFiniteReturnError, bad_value
+from es_bench.errors import EsBenchError, NonFiniteReturnError, bad_value
+
+
+class NonFiniteObservationError(EsBenchError, FloatingPointError):
+    """An observation was NaN or infinite; es_bench refuses to learn from it.
+
+    Attributes:
+        step: Step of the episode (0: the reset observation), or -1 when unknown.
+        lane: The lane (env) that produced it, or -1 when unknown.
+    """
+
+    def __init__(self, message: str, step: int = -1, lane: int = -1) -> None:
+        super().__init__(message)
+        self.step = step
+        self.lane = lane
 
 
 @dataclass(frozen=True)
@@ -199,21 +216,34 @@ class ObsMoments:
     Observations are buffered in chunks and reduced along time with NumPy, so the cost per step
     is one copy; each lane's sums depend only on that lane's observations and on ``chunk``.
 
+    With ``check_finite``, each chunk's sums are checked as they are folded in (a few values per
+    lane, not per step): a NaN or infinite observation of an active lane raises
+    :class:`NonFiniteObservationError` with its step and lane.
+
     Args:
         num_lanes: Number of lanes.
         obs_shape: Shape of one observation.
         chunk: Steps per chunk (default: :func:`moments_chunk` of ``num_lanes``).
+        check_finite: Refuse NaN or infinite observations.
     """
 
-    def __init__(self, num_lanes: int, obs_shape: tuple[int, ...], chunk: int | None = None) -> None:
+    def __init__(
+        self,
+        num_lanes: int,
+        obs_shape: tuple[int, ...],
+        chunk: int | None = None,
+        check_finite: bool = False,
+    ) -> None:
         self.dim = int(np.prod(obs_shape)) if obs_shape else 1
         self.num_lanes = num_lanes
         if chunk is None:
             chunk = moments_chunk(num_lanes, obs_shape)
         self.chunk = chunk
+        self.check_finite = check_finite
         self._buf = np.empty((chunk, num_lanes, self.dim), dtype=np.float64)
         self._mask = np.zeros((chunk, num_lanes, 1), dtype=bool)
         self._k = 0
+        self._steps = 0  # steps folded into the sums before the buffered chunk
         self.sum = np.zeros((num_lanes, self.dim), dtype=np.float64)
         self.sumsq = np.zeros((num_lanes, self.dim), dtype=np.float64)
 
@@ -235,7 +265,29 @@ class ObsMoments:
         m = self._mask[:k]
         self.sum += np.sum(x, axis=0, where=m)
         self.sumsq += np.sum(x * x, axis=0, where=m)
+        if self.check_finite and not np.isfinite(self.sumsq).all():
+            raise self._non_finite(x, m)
+        self._steps += k
         self._k = 0
+
+    def _non_finite(self, x: np.ndarray, m: np.ndarray) -> NonFiniteObservationError:
+        """The error for the first NaN/inf observation of an active lane in the chunk ``x``."""
+        bad = np.argwhere(~np.isfinite(x) & m)  # (step, lane, element), in step order
+        if bad.size == 0:
+            lane = int(np.argwhere(~np.isfinite(self.sumsq))[0][0])
+            return NonFiniteObservationError(
+                f"observations of lane {lane} in steps {self._steps}-{self._steps + len(x) - 1} are too "
+                "large to square (above 1e154)",
+                self._steps,
+                lane,
+            )
+        t, lane, element = (int(i) for i in bad[0])
+        return NonFiniteObservationError(
+            f"observation of lane {lane} at step {self._steps + t} is {x[t, lane, element]} "
+            f"(element {element})",
+            self._steps + t,
+            lane,
+        )
 
 
 class LockstepRollouts:
@@ -284,6 +336,8 @@ class LockstepRollouts:
 
         Raises:
             NonFiniteReturnError: If a return is NaN or infinite.
+            NonFiniteObservationError: If observation statistics are collected and an active
+                lane's float observation is NaN or infinite.
         """
         cpu0 = time.process_time()
         st = self.settings
@@ -296,7 +350,9 @@ class LockstepRollouts:
         norm = None
         if st.normalize_obs:
             norm = ObsNormalizer(task.obs_mean, task.obs_var, st.obs_norm_epsilon, st.clip_obs)
-        moments = ObsMoments(n, self.obs_shape, self.moments_chunk) if st.collect_obs_stats else None
+        moments = None
+        if st.collect_obs_stats:
+            moments = ObsMoments(n, self.obs_shape, self.moments_chunk, check_finite=self.float_obs)
 
         returns = np.zeros(n, dtype=np.float64)
         lengths = np.zeros(n, dtype=np.int64)
@@ -307,30 +363,52 @@ class LockstepRollouts:
         pe_shape = (p, e, *obs_shape)
         obs = lanes.reset(seeds)
         t = 0
-        while True:
+        try:
+            while True:
+                if moments is not None:
+                    moments.push(obs, active)
+                x = norm(obs) if norm is not None else obs
+                out = forward(x.reshape(pe_shape))
+                actions = head(out.reshape(n, -1))
+                obs, rew, done = lanes.step(actions, active)
+                np.add(returns, rew, out=returns, where=active)
+                lengths += active
+                t += 1
+                np.greater(active, done, out=active)  # active & ~done
+                if cap is not None and t >= cap:
+                    break
+                if not active.any():
+                    break
             if moments is not None:
-                moments.push(obs, active)
-            x = norm(obs) if norm is not None else obs
-            out = forward(x.reshape(pe_shape))
-            actions = head(out.reshape(n, -1))
-            obs, rew, done = lanes.step(actions, active)
-            np.add(returns, rew, out=returns, where=active)
-            lengths += active
-            t += 1
-            np.greater(active, done, out=active)  # active & ~done
-            if cap is not None and t >= cap:
-                break
-            if not active.any():
-                break
+                moments.flush()
+        except NonFiniteObservationError as exc:
+            raise self._named(exc) from None
         idle = n * t - int(lengths.sum()) if lanes.steps_idle_lanes else 0
         self._check_finite(returns)
         result = PopulationResult(returns.reshape(p, e), lengths.reshape(p, e), idle_steps=idle)
         if moments is not None:
-            moments.flush()
             result.obs_sum = moments.sum.reshape(p, e, -1).sum(axis=1).reshape(p, *obs_shape)
             result.obs_sumsq = moments.sumsq.reshape(p, e, -1).sum(axis=1).reshape(p, *obs_shape)
         result.cpu_seconds = result.critical_cpu_seconds = time.process_time() - cpu0
         return result
+
+    @property
+    def float_obs(self) -> bool:
+        """Whether observations are floating point (integer ones cannot be NaN or infinite)."""
+        return bool(np.issubdtype(self.lanes.observation_space.dtype, np.floating))
+
+    def _named(self, exc: NonFiniteObservationError) -> NonFiniteObservationError:
+        """``exc`` with the population's lane, candidate and episode (slices have an offset)."""
+        e = self.settings.episodes_per_candidate
+        lane = self.candidate_offset * e + exc.lane
+        cand, episode = divmod(lane, e)
+        detail = str(exc).replace(f"lane {exc.lane}", f"lane {lane} (candidate {cand}, episode {episode})", 1)
+        return NonFiniteObservationError(
+            f"{detail}; ES refuses NaN/inf observations, which would poison its running "
+            "observation statistics: check the environment's observations",
+            exc.step,
+            lane,
+        )
 
     def _check_finite(self, returns: np.ndarray) -> None:
         bad = np.flatnonzero(~np.isfinite(returns))
@@ -402,6 +480,8 @@ class VecEnvRollouts:
             eps_idx = slot_ep[busy]
             if ep_sum is not None:
                 flat = obs.reshape(slots, d).astype(np.float64)[busy]
+                if not np.isfinite(flat).all():
+                    raise _vecenv_obs_error(flat, eps_idx, lengths, e)
                 ep_sum[eps_idx] += flat
                 ep_sq[eps_idx] += flat * flat
             x = norm(obs) if norm is not None else obs
@@ -434,11 +514,28 @@ class VecEnvRollouts:
         """Nothing to close: the VecEnv belongs to the caller."""
 
 
+def _vecenv_obs_error(
+    flat: np.ndarray, episodes: np.ndarray, lengths: np.ndarray, e: int
+) -> NonFiniteObservationError:
+    """The error for the first NaN/inf observation among the busy slots' ``flat`` observations."""
+    row, element = (int(i) for i in np.argwhere(~np.isfinite(flat))[0])
+    episode = int(episodes[row])
+    step = int(lengths[episode])
+    return NonFiniteObservationError(
+        f"observation of episode {episode} (candidate {episode // e}, episode {episode % e}) at step "
+        f"{step} is {flat[row, element]} (element {element}); ES refuses NaN/inf observations, which "
+        "would poison its running observation statistics: check the environment's observations",
+        step,
+        episode,
+    )
+
+
 __all__ = [
     "ActionHead",
     "EvalSettings",
     "EvalTask",
     "LockstepRollouts",
+    "NonFiniteObservationError",
     "ObsMoments",
     "ObsNormalizer",
     "PopulationResult",

@@ -2,17 +2,20 @@
 
 Each function prints its output and returns the process exit code: 0 success, 1 some runs
 failed (their errors are in the summary; rerunning retries them); user errors are raised as
-:class:`~es_bench.errors.EsBenchError` for the CLI to print as one line (exit code 2).
+:class:`~es_bench.errors.EsBenchError` for the CLI to print as one line (exit code 2). Results are
+read through read-only stores (``Store(..., readonly=True)``): a report changes nothing on disk
+but its own files.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 from typing import TextIO
 
 from es_bench.envs.reference import all_reference_scores
-from es_bench.errors import EsBenchError
+from es_bench.errors import ConfigError, EsBenchError
 from es_bench.protocols.execution.runner import plan_protocol, run_protocol
 from es_bench.protocols.results.formatting import text_table
 from es_bench.protocols.store import Store
@@ -71,7 +74,7 @@ def cmd_run(
         only=only,
     )
     print(summary_table(result.run_dir), file=out)
-    with Store(result.run_dir) as store:
+    with Store(result.run_dir, readonly=True) as store:
         unfinished = [r for r in store.runs() if r.status != "finished" and (only is None or r.entry in only)]
     print(f"results: {result.run_dir / 'store.sqlite'}", file=out)
     report_ok = _write_report(result.run_dir, out) if report else True
@@ -125,11 +128,23 @@ def cmd_envs(out: TextIO | None = None) -> int:
     return 0
 
 
+def _given(what: str, value: str) -> str:
+    """``value``, refused when it is an empty path (which would mean the current directory).
+
+    Raises:
+        ConfigError: If ``value`` is empty or blank.
+    """
+    if not value.strip():
+        raise ConfigError(f"{what}: got {value!r}, an empty path; give a path")
+    return value
+
+
 def cmd_report(run_dir: str, out: TextIO | None = None) -> int:
     """``es-bench report``: summary table and (if available) plots + markdown report."""
     from es_bench.protocols.results.terminal import summary_table
 
     out = out or sys.stdout
+    _given("RUN_DIR", run_dir)
     print(summary_table(run_dir), file=out)
     return 0 if _write_report(Path(run_dir), out) else 1
 
@@ -139,6 +154,52 @@ def cmd_leaderboard(run_dirs: list[str], out_dir: str, out: TextIO | None = None
     from es_bench.protocols.results.leaderboard import write_leaderboards
 
     out = out or sys.stdout
-    for path in write_leaderboards([Path(d) for d in run_dirs], Path(out_dir)):
+    dirs = [Path(_given("RUN_DIR", d)) for d in run_dirs]
+    for path in write_leaderboards(dirs, Path(_given("--out", out_dir))):
         print(f"wrote {path}", file=out)
+    return 0
+
+
+def cmd_video(args: argparse.Namespace, out: TextIO | None = None) -> int:
+    """``es-bench video``: record a saved model, or a run's final model, playing its env."""
+    from es_bench.video import record_run_video, record_video
+
+    out = out or sys.stdout
+    options = {
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "max_steps": args.max_steps,
+        "fps": args.fps,
+        "deterministic": not args.stochastic,
+    }
+    if args.run is not None:
+        recording = record_run_video(args.source, args.run, args.out, **options)
+    else:
+        if args.env is None:
+            raise EsBenchError("--env: give the env id to play a model zip on, e.g. --env FlappyBird-v0")
+        recording = record_video(args.source, args.env, args.out, algo=args.algo, **options)
+    returns = ", ".join(f"{r:.4g}" for r in recording.episode_returns)
+    print(
+        f"wrote {recording.path}: {len(recording.episode_returns)} episodes at {recording.fps:g} fps, "
+        f"returns {returns}",
+        file=out,
+    )
+    return 0
+
+
+def cmd_backup(run_dir: str, dest: str, out: TextIO | None = None) -> int:
+    """``es-bench backup``: a consistent copy of a run directory's store in one new file.
+
+    The store is opened read-only and copied with SQLite's backup API (a snapshot, even while
+    an ``es-bench run`` is writing), into a file that holds everything on its own.
+    """
+    out = out or sys.stdout
+    with Store(_given("RUN_DIR", run_dir), readonly=True) as store:
+        path = store.backup(_given("FILE", dest))
+        runs = store.runs()
+    finished = sum(r.status == "finished" for r in runs)
+    print(
+        f"backup: {path} ({len(runs)} runs, {finished} finished); read it with `es-bench report {path}`",
+        file=out,
+    )
     return 0

@@ -1,18 +1,45 @@
-"""The ``es-bench`` command line: argument parsing only; the work is in es_bench.protocols.
+"""The ``es-bench`` command line: argument parsing and exit codes; the work is in es_bench.protocols.
 
-User errors print one line on stderr and exit with code 2, never a traceback.
+Never a traceback: a user's mistake or the machine's state (full disk, read-only or foreign
+files, a damaged store) prints one line on stderr and exits with code 2; an unexpected
+exception is an internal error, one line and code 3 (``ES_BENCH_DEBUG=1`` shows its traceback).
+
+Exit codes: 0 ok, 1 some runs failed (rerun to retry them), 2 bad input or machine state,
+3 internal error (please report), 130 interrupted (rerun to resume).
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import os
+import sqlite3
 import sys
 
 from es_bench.errors import EsBenchError
 
+EXIT_OK = 0
+EXIT_RUNS_FAILED = 1
 EXIT_USAGE = 2
+EXIT_INTERNAL = 3
 EXIT_INTERRUPTED = 130
+DEBUG_VARIABLE = "ES_BENCH_DEBUG"
+_MESSAGE_LIMIT = 400
+#: OSErrors that come from the machine's state, not from es_bench: errno -> what to do.
+_MACHINE_ERRNOS = {
+    errno.ENOSPC: "free some space, then rerun the same command (finished runs are kept)",
+    errno.EDQUOT: "free some space (disk quota), then rerun the same command (finished runs are kept)",
+    errno.EACCES: "check the permissions, or pick another path",
+    errno.EPERM: "check the permissions, or pick another path",
+    errno.EROFS: "the file system is read-only; pick another path",
+    errno.ENAMETOOLONG: "use a shorter path",
+    errno.ENOTDIR: "a part of the path is a file, not a directory; check the path",
+    errno.EISDIR: "it is a directory; give a file",
+    errno.EEXIST: "it already exists; remove it or give another path",
+    errno.EIO: "check the disk (removed or failing), then rerun the same command",
+    errno.EMFILE: "too many open files; raise the limit (ulimit -n) and rerun",
+    errno.ENFILE: "too many open files; raise the limit (ulimit -n) and rerun",
+}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -49,7 +76,75 @@ def _parser() -> argparse.ArgumentParser:
     board.add_argument("run_dirs", metavar="RUN_DIR", nargs="+", help="`es-bench run` output directories")
     board.add_argument("--out", metavar="DIR", default="leaderboards",
                        help="output folder (default: leaderboards)")
+
+    video = sub.add_parser("video", help="record a saved model (or a run's model) playing its env")
+    video.add_argument("source", metavar="SOURCE", help="a model zip, or a run directory with --run")
+    video.add_argument("out", metavar="OUT", help="the video file to write (.mp4 or .gif)")
+    video.add_argument("--env", metavar="ID", help="the env id (required for a model zip)")
+    video.add_argument("--run", metavar="RUN_ID", help="SOURCE is a run directory: record this run's model")
+    video.add_argument("--algo", metavar="NAME", help="the model's algorithm (default: read from the zip)")
+    video.add_argument("--episodes", type=int, default=1, metavar="N", help="episodes to record (default 1)")
+    video.add_argument("--seed", type=int, default=0, metavar="S", help="first episode seed (default 0)")
+    video.add_argument("--max-steps", type=int, metavar="N", help="stop after this many agent steps")
+    video.add_argument("--fps", type=float, metavar="F", help="frames per second (default: the env's)")
+    video.add_argument("--stochastic", action="store_true", help="sample actions instead of the greedy ones")
+    backup = sub.add_parser("backup", help="consistent copy of a run directory's store (SQLite backup API)")
+    backup.add_argument("run_dir", metavar="RUN_DIR", help="an `es-bench run` output directory")
+    backup.add_argument("file", metavar="FILE", help="the copy to write (a new file, e.g. backup.sqlite)")
     return parser
+
+
+def _one_line(text: str) -> str:
+    """``text`` on one line, cut at a few hundred characters."""
+    flat = " ".join(text.split())
+    return flat if len(flat) <= _MESSAGE_LIMIT else flat[: _MESSAGE_LIMIT - 3] + "..."
+
+
+def machine_error(exc: BaseException) -> str | None:
+    """The one-line message for an error caused by the machine's state, or None for a bug.
+
+    Args:
+        exc: An OSError (full disk, permissions, ...) or an sqlite3 error that escaped.
+
+    Returns:
+        ``"PATH: reason; what to do"``, or None when ``exc`` is not the machine's doing.
+    """
+    if isinstance(exc, sqlite3.Error):
+        from es_bench.protocols.store import describe_sqlite_error
+
+        return describe_sqlite_error(exc, "the results store")
+    if isinstance(exc, OSError) and exc.errno in _MACHINE_ERRNOS:
+        where = f"{exc.filename}: " if exc.filename else ""
+        return f"{where}{exc.strerror or type(exc).__name__}; {_MACHINE_ERRNOS[exc.errno]}"
+    return None
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the subcommand ``args`` names and return its exit code."""
+    from es_bench.cli import commands
+
+    if args.command == "run":
+        if args.jobs is not None and args.jobs < 1:
+            raise EsBenchError(f"--jobs: got {args.jobs}; use an integer >= 1")
+        if args.address is not None and args.executor == "local":
+            raise EsBenchError("--address: a Ray cluster address needs --executor ray")
+        executor = "ray" if args.address is not None and args.executor is None else args.executor
+        only = None if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
+        return commands.cmd_run(
+            args.protocol, args.out, args.jobs, args.fresh, args.quiet, not args.no_report,
+            executor=executor, address=args.address, only=only,
+        )
+    if args.command == "validate":
+        return commands.cmd_validate(args.protocol)
+    if args.command == "envs":
+        return commands.cmd_envs()
+    if args.command == "leaderboard":
+        return commands.cmd_leaderboard(args.run_dirs, args.out)
+    if args.command == "video":
+        return commands.cmd_video(args)
+    if args.command == "backup":
+        return commands.cmd_backup(args.run_dir, args.file)
+    return commands.cmd_report(args.run_dir)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,41 +154,35 @@ def main(argv: list[str] | None = None) -> int:
         argv: Arguments without the program name (default: ``sys.argv[1:]``).
 
     Returns:
-        The exit code: 0 ok, 1 some runs failed, 2 bad input, 130 interrupted.
+        The exit code: 0 ok, 1 some runs failed, 2 bad input or machine state (one line on
+        stderr), 3 internal error, 130 interrupted.
     """
     try:
         args = _parser().parse_args(argv)
     except SystemExit as exc:  # --help, or a usage error (argparse printed it)
         return int(exc.code or 0)
-    from es_bench.cli import commands
-
     try:
-        if args.command == "run":
-            if args.jobs is not None and args.jobs < 1:
-                raise EsBenchError(f"--jobs: got {args.jobs}; use an integer >= 1")
-            if args.address is not None and args.executor == "local":
-                raise EsBenchError("--address: a Ray cluster address needs --executor ray")
-            executor = "ray" if args.address is not None and args.executor is None else args.executor
-            only = None if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
-            return commands.cmd_run(
-                args.protocol, args.out, args.jobs, args.fresh, args.quiet, not args.no_report,
-                executor=executor, address=args.address, only=only,
-            )
-        if args.command == "validate":
-            return commands.cmd_validate(args.protocol)
-        if args.command == "envs":
-            return commands.cmd_envs()
-        if args.command == "leaderboard":
-            return commands.cmd_leaderboard(args.run_dirs, args.out)
-        return commands.cmd_report(args.run_dir)
+        return _dispatch(args)
     except EsBenchError as exc:
-        print(f"es-bench: error: {exc}", file=sys.stderr)
+        print(f"es-bench: error: {_one_line(str(exc))}", file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:  # `es-bench ... | head`: the reader left; stay quiet
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
-        return 0
+        return EXIT_OK
     except KeyboardInterrupt:
         print("es-bench: interrupted; rerun the same command to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
-
+    except Exception as exc:  # never a traceback: the machine's state, or a bug to report
+        if os.environ.get(DEBUG_VARIABLE, "") not in ("", "0"):
+            raise
+        message = machine_error(exc)
+        if message is not None:
+            print(f"es-bench: error: {_one_line(message)}", file=sys.stderr)
+            return EXIT_USAGE
+        detail = _one_line(f"{type(exc).__name__}: {exc}")
+        print(
+            f"es-bench: internal error: {detail} (please report; traceback with {DEBUG_VARIABLE}=1)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL

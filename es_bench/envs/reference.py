@@ -19,6 +19,7 @@ from functools import lru_cache
 from es_bench.envs import mujoco
 from es_bench.envs.atari import reference as atari_reference
 from es_bench.envs.flappy import reference as flappy_reference
+from es_bench.envs.registration import is_es_bench_env, registered_entry_point, resolve_env_id
 from es_bench.envs.scores import (
     RANDOM_SCORES_FILE,
     TRIVIAL_SCORES_FILE,
@@ -48,14 +49,31 @@ def _table() -> dict[str, ReferenceScores]:
     return {ref.env_id: ref for provider in _PROVIDERS for ref in provider()}
 
 
+def _check_is_es_bench_env(env_id: str) -> None:
+    """Refuse an id es_bench has references for that another package's env has taken."""
+    entry_point = registered_entry_point(env_id)
+    if entry_point is None or is_es_bench_env(env_id):
+        return
+    raise ConfigError(
+        f"no reference scores for env {env_id!r}: it is registered by another package "
+        f"(entry point {entry_point!r}) and es_bench's references are for its own env; "
+        f"use {resolve_env_id(env_id)!r} for es_bench's env"
+    )
+
+
 def reference_scores(env_id: str) -> ReferenceScores:
     """Return the reference scores of a registered es_bench environment.
 
+    References are es_bench's: an id that another package's entry point holds (e.g.
+    flappy-bird-gymnasium's ``FlappyBird-v0``) is refused, not scored with es_bench's numbers.
+
     Args:
-        env_id: A Gymnasium id such as ``"FlappyBird-v0"`` or ``"es_bench/Hopper-v0"``.
+        env_id: A Gymnasium id such as ``"FlappyBird-v0"``, ``"es_bench/FlappyBird-v0"`` or
+            ``"es_bench/Hopper-v0"``.
 
     Raises:
-        ConfigError: If es_bench has no reference scores for ``env_id``.
+        ConfigError: If es_bench has no reference scores for ``env_id``, or ``env_id`` is
+            registered by another package.
     """
     table = _table()
     key = canonical_id(env_id)
@@ -65,6 +83,7 @@ def reference_scores(env_id: str) -> ReferenceScores:
             f"no reference scores for env {env_id!r}; known envs: {known} "
             "(or give the reference return explicitly in the protocol threshold)"
         )
+    _check_is_es_bench_env(env_id)
     return table[key]
 
 

@@ -36,11 +36,11 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from es_bench.envs.registration import FLAPPY_ID
+from es_bench.envs.registration import FLAPPY_ID, FLAPPY_NAMESPACED_ID, is_es_bench_env
 from es_bench.errors import ConfigError, EsBenchError, bad_value
 
 #: Envs whose native vector env gives bit-for-bit the ``make_vec_env`` results (tested).
-EXACT_NATIVE_ENV_IDS: frozenset[str] = frozenset({FLAPPY_ID})
+EXACT_NATIVE_ENV_IDS: frozenset[str] = frozenset({FLAPPY_ID, FLAPPY_NAMESPACED_ID})
 
 #: The Monitor's per-env records, readable with ``get_attr`` / ``env_method`` as on a DummyVecEnv.
 _MONITOR_ATTRS = ("episode_returns", "episode_lengths", "episode_times", "total_steps", "t_start")
@@ -438,13 +438,17 @@ def uses_native_vec_env(env_id: str) -> bool:
     """Whether :func:`make_sb3_vec_env` builds ``env_id`` on its native vector env by default.
 
     True for the envs of :data:`EXACT_NATIVE_ENV_IDS` (those with a native vector env that
-    equals ``make_vec_env`` bit for bit); False for any other id, registered or not.
+    equals ``make_vec_env`` bit for bit) while es_bench holds the id; False for any other id,
+    registered or not, and for an id another package took over (flappy-bird-gymnasium's
+    ``FlappyBird-v0``).
     """
     try:
         spec = gym.spec(env_id)
     except gym.error.Error:
         return False
-    return spec.id in EXACT_NATIVE_ENV_IDS and spec.vector_entry_point is not None
+    return (
+        spec.id in EXACT_NATIVE_ENV_IDS and spec.vector_entry_point is not None and is_es_bench_env(spec.id)
+    )
 
 
 def make_sb3_vec_env(

@@ -12,6 +12,12 @@ import math
 from dataclasses import dataclass
 from importlib import resources
 
+from es_bench.envs.flappy.constants import ENV_ID as FLAPPY_ID
+from es_bench.envs.flappy.constants import NAMESPACED_ENV_ID as FLAPPY_NAMESPACED_ID
+
+#: Ids registered for the same env as another id: their references are the other id's.
+ALIASES: dict[str, str] = {FLAPPY_NAMESPACED_ID: FLAPPY_ID}
+
 # Measured random-policy returns, inside es_bench/envs; scripts/measure_random_scores.py writes it.
 RANDOM_SCORES_FILE = ("data", "random_scores.json")
 # Measured trivial-policy returns; scripts/measure_random_scores.py --trivial writes it.
@@ -46,8 +52,13 @@ class ReferenceScores:
 
 
 def canonical_id(env_id: str) -> str:
-    """``env_id`` without Gymnasium's ``"es_bench:"`` module prefix."""
-    return env_id.removeprefix("es_bench:")
+    """The id ``env_id``'s references are stored under.
+
+    That is ``env_id`` without Gymnasium's ``"es_bench:"`` module prefix, and with an alias of
+    :data:`ALIASES` (``es_bench/FlappyBird-v0``) replaced by the id it stands for.
+    """
+    env_id = env_id.removeprefix("es_bench:")
+    return ALIASES.get(env_id, env_id)
 
 
 def _entry(file: tuple[str, str], env_id: str) -> dict | None:

@@ -61,3 +61,29 @@ def test_leaderboard_command_on_a_missing_run_dir_is_one_line_exit_2(tmp_path, c
     err = capsys.readouterr().err
     assert code == 2
     assert err.startswith("es-bench: error:") and len(err.strip().splitlines()) == 1
+
+
+def test_backup_subcommand_is_listed_and_a_missing_run_dir_is_one_line(tmp_path, capsys):
+    assert main(["--help"]) == 0
+    assert "backup" in capsys.readouterr().out
+    assert main(["backup", str(tmp_path / "nope"), str(tmp_path / "copy.sqlite")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("es-bench: error:") and "no results store" in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "copy.sqlite").exists()
+
+
+def test_exit_codes_are_distinct():
+    import importlib
+
+    cli_main = importlib.import_module("es_bench.cli.main")  # the module (the package exports main())
+    codes = [cli_main.EXIT_OK, cli_main.EXIT_RUNS_FAILED, cli_main.EXIT_USAGE, cli_main.EXIT_INTERNAL]
+    assert codes == [0, 1, 2, 3] and cli_main.EXIT_INTERRUPTED == 130
+
+
+def test_video_of_a_model_zip_needs_an_env(tmp_path, capsys):
+    from es_bench.cli import main
+
+    assert main(["video", str(tmp_path / "model.zip"), str(tmp_path / "out.mp4")]) == 2
+    err = capsys.readouterr().err
+    assert "--env: give the env id to play a model zip on" in err and "Traceback" not in err

@@ -354,8 +354,8 @@ def test_bad_actions_and_per_env_options_are_refused():
 
 # ------------------------------------------------------------------ which VecEnv make_sb3_vec_env builds
 def test_make_sb3_vec_env_uses_the_native_env_only_where_it_is_exact():
-    assert EXACT_NATIVE_ENV_IDS == {FLAPPY}
-    assert uses_native_vec_env(FLAPPY)
+    assert EXACT_NATIVE_ENV_IDS == {FLAPPY, "es_bench/FlappyBird-v0"}
+    assert uses_native_vec_env(FLAPPY) and uses_native_vec_env("es_bench/FlappyBird-v0")
     assert not uses_native_vec_env("CartPole-v1")
     assert not uses_native_vec_env("es_bench/Breakout-v0")  # native, but not bit for bit
     assert not uses_native_vec_env("NoSuchEnv-v0")
@@ -388,11 +388,12 @@ def test_protocol_runs_train_dqn_and_ppo_on_the_native_adapter():
     from es_bench.protocols.execution.single_run import build_model
 
     model = build_model("PPO", "MlpPolicy", FLAPPY, {}, {"n_steps": 16}, seed=0, n_envs=4)
-    assert isinstance(model.get_env(), NativeVecEnv) and model.get_env().num_envs == 4
+    # the runner wraps it in FiniteObservations (NaN/inf guard): the adapter is underneath
+    assert isinstance(model.get_env().unwrapped, NativeVecEnv) and model.get_env().num_envs == 4
     model = build_model(
         "DQN", "MlpPolicy", FLAPPY, {}, {}, seed=0, n_envs=2, vec_normalize={"norm_reward": False}
     )
-    assert isinstance(model.get_env(), VecNormalize) and isinstance(model.get_env().venv, NativeVecEnv)
+    assert isinstance(model.get_env(), VecNormalize) and isinstance(model.get_env().unwrapped, NativeVecEnv)
 
 
 # ------------------------------------------------------------------ training gives the same model

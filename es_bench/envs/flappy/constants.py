@@ -5,6 +5,9 @@ Values are in pixels and frames (PLE runs the game at 30 frames per second with 
 
 from __future__ import annotations
 
+ENV_ID = "FlappyBird-v0"  # the documented id (another package may register it too)
+NAMESPACED_ENV_ID = "es_bench/FlappyBird-v0"  # the same env under an id only es_bench registers
+
 SCREEN_WIDTH = 288
 SCREEN_HEIGHT = 512
 FPS = 30

@@ -10,8 +10,8 @@ from gymnasium import spaces
 
 from es_bench.envs.flappy import constants as C
 from es_bench.envs.flappy.features import feature_bounds
-from es_bench.envs.flappy.options import RENDER_MODES, check_options
-from es_bench.envs.flappy.render import FlappyRenderer
+from es_bench.envs.flappy.options import RENDER_MODES, check_options, render_fps
+from es_bench.envs.flappy.render import FlappyRenderer, keys_to_action
 from es_bench.envs.flappy.scalar_engine import ScalarFlappyEngine
 
 
@@ -72,15 +72,24 @@ class FlappyBirdEnv(gym.Env[np.ndarray, np.int64]):
     ## Arguments
     ``gym.make("FlappyBird-v0", frame_skip=4, reward_scheme="paper", normalize_obs=True,
     render_mode=None)``; ``render_mode`` is ``"rgb_array"`` (512x288x3 frames) or ``"human"``
-    (a pygame window at 30 fps). ``info`` has ``score`` (pipes passed this episode) and
+    (a pygame window). ``info`` has ``score`` (pipes passed this episode) and
     ``frames`` (frames played). The native vector version is
-    ``gym.make_vec("FlappyBird-v0", num_envs=N)``.
+    ``gym.make_vec("FlappyBird-v0", num_envs=N)``. The same env is registered as
+    ``es_bench/FlappyBird-v0``, an id no other package can take.
+
+    ## Rendering
+    A rendered frame is the state after an agent step, so ``metadata["render_fps"]`` is the
+    game's 30 frames per second divided by ``frame_skip``: 7.5 at the default frame skip, so
+    that a video (``gymnasium.wrappers.RecordVideo``, ``es_bench.video.record_video``) or the
+    ``human`` window plays at the game's real speed. :meth:`get_keys_to_action` maps space and
+    the up arrow to flap, for ``gymnasium.utils.play.play`` (pass ``fps=``: ``play`` accepts
+    only an integer).
 
     ## Version History
     * v0: initial release (es_bench 0.1.0).
     """
 
-    metadata = {"render_modes": list(RENDER_MODES), "render_fps": C.FPS}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": render_fps(C.FRAME_SKIP)}
 
     def __init__(
         self,
@@ -95,6 +104,7 @@ class FlappyBirdEnv(gym.Env[np.ndarray, np.int64]):
         self.reward_scheme = reward_scheme
         self.normalize_obs = bool(normalize_obs)
         self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": render_fps(frame_skip)}
         low, high = feature_bounds(self.normalize_obs)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Discrete(2)
@@ -141,6 +151,10 @@ class FlappyBirdEnv(gym.Env[np.ndarray, np.int64]):
             self._renderer = FlappyRenderer(self.render_mode, self.metadata["render_fps"])
         e = self.engine
         return self._renderer.draw(e.y, e.pipe_x, e.pipe_gap_top, e.score)
+
+    def get_keys_to_action(self) -> dict[tuple[int, ...], int]:
+        """Keys for ``gymnasium.utils.play.play``: space or the up arrow flaps (1), else no-op (0)."""
+        return keys_to_action()
 
     def close(self) -> None:
         """Close the pygame window, if any."""

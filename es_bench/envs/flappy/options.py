@@ -2,10 +2,23 @@
 
 from __future__ import annotations
 
+from es_bench.envs.flappy.constants import FPS
 from es_bench.envs.flappy.rules import REWARD_SCHEMES
 from es_bench.errors import bad_value
 
 RENDER_MODES = ("human", "rgb_array")
+VECTOR_RENDER_MODES = ("rgb_array",)  # as Gymnasium's CartPoleVectorEnv
+
+
+def render_fps(frame_skip: int) -> int | float:
+    """Rendered frames per second: one frame per agent step, which plays ``frame_skip`` game frames.
+
+    The game runs at :data:`~es_bench.envs.flappy.constants.FPS` (30) frames per second, so at
+    the default frame skip of 4 a video of one frame per step plays at 7.5 frames per second.
+    The value is an ``int`` where the division is exact (``gymnasium.utils.play`` wants one).
+    """
+    fps = FPS / frame_skip
+    return int(fps) if fps.is_integer() else fps
 
 
 def check_options(frame_skip: object, reward_scheme: object, render_mode: object) -> None:

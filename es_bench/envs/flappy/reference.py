@@ -32,7 +32,7 @@ from es_bench.envs.flappy.scalar_engine import ScalarFlappyEngine
 from es_bench.envs.flappy.tables import MAX_VECTOR_FRAME_SKIP
 from es_bench.envs.scores import ReferenceScores, measured_random
 
-FLAPPY_ID = "FlappyBird-v0"
+FLAPPY_ID = C.ENV_ID
 
 
 @lru_cache(maxsize=32)

@@ -1,16 +1,23 @@
-"""Pygame rendering of one Flappy Bird game state (the scalar env's ``render``).
+"""Pygame rendering of one Flappy Bird game state (the scalar and the vector env's ``render``).
 
 Shapes only (sky, pipes, ground, bird): no copyrighted sprites.
+
+Only the pygame modules a mode needs are started: ``rgb_array`` draws on an off-screen surface
+and starts the font module alone (no display, no audio: a headless machine prints no ALSA
+errors); ``human`` starts the display as well. ``pygame.init()``, which also opens the audio
+mixer, is never called.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 
 import numpy as np
 
 from es_bench.envs.flappy import constants as C
 
+WINDOW_CAPTION = "es_bench FlappyBird-v0"
 SKY = (78, 192, 202)
 PIPE = (84, 168, 56)
 PIPE_EDGE = (40, 96, 24)
@@ -19,22 +26,37 @@ BIRD = (240, 200, 40)
 TEXT = (255, 255, 255)
 
 
+def keys_to_action() -> dict[tuple[int, ...], int]:
+    """The play keys (``gymnasium.utils.play``): space or up (or both) flaps; no key is a no-op."""
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    import pygame  # the key codes; play() needs pygame anyway
+
+    space, up = pygame.K_SPACE, pygame.K_UP
+    return {(space,): 1, (up,): 1, tuple(sorted((space, up))): 1}
+
+
 class FlappyRenderer:
     """Draws frames with pygame, to an array (``rgb_array``) or a window (``human``)."""
 
-    def __init__(self, render_mode: str, fps: int):
-        """Create the renderer; pygame is imported here so headless use needs no display."""
-        import pygame  # heavy (and prints a banner): imported only when an env renders
+    def __init__(self, render_mode: str, fps: float):
+        """Create the renderer and start the pygame modules ``render_mode`` needs.
+
+        Args:
+            render_mode: ``"rgb_array"`` (off-screen) or ``"human"`` (a window).
+            fps: Frames per second of the window (``human``); the env's ``render_fps``.
+        """
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # no banner on stdout
+        import pygame  # heavy: imported only when an env renders
 
         self._pg = pygame
         self.render_mode = render_mode
         self.fps = fps
-        pygame.init()
         size = (C.SCREEN_WIDTH, C.SCREEN_HEIGHT)
+        pygame.font.init()  # the score label; the only module rgb_array needs
         if render_mode == "human":
             pygame.display.init()
             self.window = pygame.display.set_mode(size)
-            pygame.display.set_caption("es_bench FlappyBird-v0")
+            pygame.display.set_caption(WINDOW_CAPTION)
             self.clock = pygame.time.Clock()
         else:
             self.window = None

@@ -4,12 +4,17 @@ Created by ``gym.make_vec("FlappyBird-v0", num_envs=N)`` through the registered
 ``vector_entry_point``, on :class:`~es_bench.envs.flappy.engine.FlappyEngine`. Sub-env ``i``
 reset with seed ``s`` plays exactly the game the scalar env plays after ``reset(seed=s)``
 (tests/envs/test_flappy_vector.py compares them step by step).
+
+With ``render_mode="rgb_array"``, ``render()`` returns one frame per sub-env, as Gymnasium's
+``CartPoleVectorEnv`` does: a list of ``num_envs`` arrays of shape (512, 288, 3), each the frame
+the scalar env renders in the same state (tests/envs/test_rendering.py compares them).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -19,7 +24,13 @@ from gymnasium.vector.utils import batch_space
 from es_bench.envs.flappy import constants as C
 from es_bench.envs.flappy.engine import FlappyEngine
 from es_bench.envs.flappy.features import feature_bounds
-from es_bench.envs.flappy.options import check_max_episode_steps, check_options
+from es_bench.envs.flappy.options import (
+    VECTOR_RENDER_MODES,
+    check_max_episode_steps,
+    check_options,
+    render_fps,
+)
+from es_bench.envs.flappy.render import FlappyRenderer
 from es_bench.envs.flappy.tables import MAX_VECTOR_FRAME_SKIP
 from es_bench.errors import bad_value
 
@@ -38,7 +49,11 @@ class FlappyBirdVectorEnv(VectorEnv):
     each sub-env explicitly, as Gymnasium's ``SyncVectorEnv`` does.
     """
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata = {
+        "render_modes": list(VECTOR_RENDER_MODES),
+        "render_fps": render_fps(C.FRAME_SKIP),
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
 
     def __init__(
         self,
@@ -53,9 +68,11 @@ class FlappyBirdVectorEnv(VectorEnv):
         """Create the vector env; arguments as ``FlappyBirdEnv`` plus the vector ones above."""
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise bad_value("num_envs", num_envs, "use an integer >= 1")
-        if render_mode is not None:
+        if render_mode is not None and render_mode not in VECTOR_RENDER_MODES:
             raise bad_value("render_mode", render_mode,
-                            "the vector env does not render; render a scalar gym.make('FlappyBird-v0')")
+                            "the vector env renders only 'rgb_array' (one frame per sub-env); for a "
+                            "window wrap it in gymnasium.wrappers.vector.HumanRendering or use "
+                            "gym.make('FlappyBird-v0', render_mode='human')")
         check_options(frame_skip, reward_scheme, None)
         if frame_skip > MAX_VECTOR_FRAME_SKIP:
             raise bad_value("frame_skip", frame_skip,
@@ -74,8 +91,10 @@ class FlappyBirdVectorEnv(VectorEnv):
         self.normalize_obs = bool(normalize_obs)
         self.max_episode_steps = max_episode_steps
         self.autoreset_mode = autoreset_mode
-        self.render_mode = None
-        self.metadata = {**self.metadata, "autoreset_mode": autoreset_mode}
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "autoreset_mode": autoreset_mode,
+                         "render_fps": render_fps(frame_skip)}
+        self._renderer: FlappyRenderer | None = None
         low, high = feature_bounds(self.normalize_obs)
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
         self.single_action_space = spaces.Discrete(2)
@@ -180,3 +199,27 @@ class FlappyBirdVectorEnv(VectorEnv):
             obs, fresh = self._obs(), self._info()
             info.update({k: fresh[k] for k in ("score", "frames")})
         return obs, reward, terminated, truncated, info
+
+    def render(self) -> list[np.ndarray] | None:
+        """Draw every sub-env's current state: a list of ``num_envs`` (512, 288, 3) uint8 frames.
+
+        A sub-env whose episode just ended (``NEXT_STEP`` autoreset) shows its final state until
+        the next ``step`` restarts it, as the scalar env does until ``reset``.
+        """
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' "
+                            "to gym.make_vec")
+            return None
+        if self._rngs[0] is None:
+            raise RuntimeError("render() called before reset(); call reset() first")
+        if self._renderer is None:
+            self._renderer = FlappyRenderer(self.render_mode, self.metadata["render_fps"])
+        e = self.engine
+        y, pipe_x, gap_top, score = e.y, e.pipe_x, e.pipe_gap_top, e.score
+        return [self._renderer.draw(y[i], pipe_x[i], gap_top[i], score[i]) for i in range(self.num_envs)]
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Release the renderer, if any."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -3,6 +3,9 @@
 CPU seconds count every thread of this process (``time.process_time``) plus its worker
 processes: live children (read from ``/proc`` on Linux) and children already waited for
 (``resource.getrusage(RUSAGE_CHILDREN)``).
+
+A run resumed from a checkpoint starts its clock from the checkpoint's :class:`ClockReading`,
+so its clocks go on from where the interrupted attempt saved them.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import resource
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 
@@ -55,10 +59,30 @@ def cpu_seconds() -> float:
     return time.process_time() + children.ru_utime + children.ru_stime + _live_children_cpu()
 
 
-class TrainingClock:
-    """Wall-clock and CPU seconds since the clock was made, minus the time spent :meth:`paused`."""
+@dataclass(frozen=True)
+class ClockReading:
+    """The three clocks of a run at one moment (what a checkpoint keeps of them).
 
-    def __init__(self) -> None:
+    Attributes:
+        seconds: Training wall-clock seconds (pauses excluded).
+        cpu_seconds: Training CPU seconds (pauses excluded).
+        wall_seconds: Elapsed seconds (pauses included).
+    """
+
+    seconds: float = 0.0
+    cpu_seconds: float = 0.0
+    wall_seconds: float = 0.0
+
+
+class TrainingClock:
+    """Wall-clock and CPU seconds since the clock was made, minus the time spent :meth:`paused`.
+
+    Args:
+        start: The reading to go on from (a resumed run's checkpoint); zero by default.
+    """
+
+    def __init__(self, start: ClockReading | None = None) -> None:
+        self._start = start or ClockReading()
         self._wall0 = time.perf_counter()
         self._cpu0 = cpu_seconds()
         self._paused_wall = 0.0
@@ -66,15 +90,19 @@ class TrainingClock:
 
     def seconds(self) -> float:
         """Training wall-clock seconds (pauses excluded)."""
-        return time.perf_counter() - self._wall0 - self._paused_wall
+        return self._start.seconds + time.perf_counter() - self._wall0 - self._paused_wall
 
     def wall_seconds(self) -> float:
-        """Elapsed seconds since the clock was made (pauses included)."""
-        return time.perf_counter() - self._wall0
+        """Elapsed seconds of the run (pauses included)."""
+        return self._start.wall_seconds + time.perf_counter() - self._wall0
 
     def cpu_seconds(self) -> float:
         """Training CPU seconds (pauses excluded)."""
-        return cpu_seconds() - self._cpu0 - self._paused_cpu
+        return self._start.cpu_seconds + cpu_seconds() - self._cpu0 - self._paused_cpu
+
+    def reading(self) -> ClockReading:
+        """The three clocks now."""
+        return ClockReading(self.seconds(), self.cpu_seconds(), self.wall_seconds())
 
     @contextmanager
     def paused(self) -> Iterator[None]:

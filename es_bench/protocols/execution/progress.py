@@ -66,8 +66,15 @@ class ProgressDisplay:
         print(text, file=self.stream, flush=True)
 
     def on_event(self, event: dict[str, Any]) -> None:
-        """Handle a progress event from a run (``start`` or ``progress``)."""
-        if not self.bars_on:
+        """Handle an event from a run: ``start``, ``progress``, ``retry`` (heartbeats are ignored)."""
+        kind = event.get("event")
+        if kind == "retry":
+            self._retry(event)
+            return
+        if kind == "start" and event.get("resumed_from") is not None:
+            steps = event["resumed_from"]
+            self._say(f"{event['label']}: resuming from its checkpoint at {steps:,} env steps")
+        if not self.bars_on or kind not in ("start", "progress"):
             return
         from tqdm import tqdm
 
@@ -98,6 +105,27 @@ class ProgressDisplay:
                 )
                 bar.refresh()
 
+    def _say(self, text: str) -> None:
+        """Print one line (above the bars, when there are bars)."""
+        if not self.enabled:
+            return
+        with self._lock:
+            if self._main is not None:
+                self._main.write(text, file=self.stream)
+            else:
+                self._line(text)
+
+    def _retry(self, event: dict[str, Any]) -> None:
+        """Say that a failed run is tried again, and drop its bar (the new try makes one)."""
+        with self._lock:
+            bar = self._bars.pop(event["run_id"], None)
+            if bar is not None:
+                bar.close()
+        self._say(
+            f"{event['label']}: try {event['try']} of {event['max_attempts']} failed: {event['error']}; "
+            "trying again"
+        )
+
     def finished(self, outcome: RunOutcome) -> None:
         """Handle a run's outcome."""
         if not self.enabled:
@@ -117,10 +145,11 @@ class ProgressDisplay:
 
 
 def _describe(outcome: RunOutcome, done: int, total: int) -> str:
+    resumed = "" if outcome.resumed_from is None else f" (resumed at {outcome.resumed_from:,} steps)"
     if outcome.status == "finished":
         return (
             f"[{done}/{total}] {outcome.label}: final return {outcome.final_return:.2f} after "
-            f"{outcome.timesteps:,} steps, {outcome.seconds:.1f} s"
+            f"{outcome.timesteps:,} steps, {outcome.seconds:.1f} s{resumed}"
         )
     if outcome.status == "failed":
         return f"[{done}/{total}] {outcome.label}: FAILED: {outcome.error}"

@@ -3,24 +3,38 @@
 ``run_protocol`` is what ``es-bench run`` calls. The run directory (``--out``, default
 ``runs/<protocol name>``) holds:
 
-* ``store.sqlite``: the results (see :mod:`es_bench.protocols.store`);
+* ``.es_bench_run.json``: the manifest, written when es_bench first works in the directory; it
+  marks the directory as a run directory and lists what es_bench writes there;
+* ``store.sqlite`` (with ``-wal``/``-shm`` while open): the results (see
+  :mod:`es_bench.protocols.store`);
 * ``protocol.yaml``: a copy of the protocol file as run;
 * ``models/<run_id>.zip`` with ``save_models: true``;
-* ``report/`` once a report is written (``es-bench report``).
+* ``report/`` once a report is written (``es-bench report``);
+* ``checkpoints/<run_id>/``: mid-run checkpoints, when they are on;
+* ``.lock``: held while an ``es-bench run`` works there.
 
 Rerunning the same command resumes: finished runs are skipped, interrupted or failed ones are
-redone from scratch; ``fresh=True`` (``--fresh``) deletes the store first. A lock file keeps
-two invocations from working in one directory at once (the lock dies with its process, so a
-``kill -9`` never leaves it stale).
+redone from scratch. A protocol grown by new seeds, grid values or entries extends the
+directory (see :meth:`~es_bench.protocols.store.Store.init_protocol`). ``fresh=True``
+(``--fresh``) deletes what es_bench made there first, and only that: files of yours beside them
+stay. A non-empty directory that is not a run directory (no manifest, no es_bench store) is
+refused, with or without ``--fresh``, so no file of yours is overwritten or deleted. A lock file
+keeps two invocations from working in one directory at once (the lock dies with its process,
+so a ``kill -9`` never leaves it stale).
 """
 
 from __future__ import annotations
 
+import errno
 import fcntl
+import json
 import os
+import re
 import shlex
 import shutil
+import stat
 import sys
+import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -31,10 +45,19 @@ from es_bench.protocols.execution import provenance
 from es_bench.protocols.execution.executors import make_executor
 from es_bench.protocols.execution.progress import ProgressDisplay
 from es_bench.protocols.execution.single_run import RunOutcome
-from es_bench.protocols.store import RunRecord, Store, remove_store
+from es_bench.protocols.store import (
+    STORE_COMPANIONS,
+    STORE_FILENAME,
+    DamagedStoreError,
+    RunRecord,
+    Store,
+    is_es_bench_store,
+    write_atomic,
+)
 from es_bench.protocols.study.defaults import settings_json
 from es_bench.protocols.study.loader import LoadedProtocol, load_protocol
 from es_bench.protocols.study.plan import (
+    ID_LENGTH,
     RunSpec,
     execution_order,
     expand,
@@ -44,6 +67,33 @@ from es_bench.protocols.study.plan import (
 
 DEFAULT_RUNS_DIR = "runs"
 LOCK_FILENAME = ".lock"
+MANIFEST_FILENAME = ".es_bench_run.json"
+PROTOCOL_COPY = "protocol.yaml"
+MODELS_DIRNAME = "models"
+REPORT_DIRNAME = "report"
+CHECKPOINTS_DIRNAME = "checkpoints"  # as named by checkpoints.py: checkpoints/<run_id>/
+#: What es_bench writes in a run directory (folders end with ``/``): the manifest lists these,
+#: and ``--fresh`` deletes these and nothing else.
+RUN_DIR_ENTRIES = (
+    MANIFEST_FILENAME,
+    LOCK_FILENAME,
+    STORE_FILENAME,
+    *(STORE_FILENAME + suffix for suffix in STORE_COMPANIONS),
+    PROTOCOL_COPY,
+    f"{MODELS_DIRNAME}/",
+    f"{REPORT_DIRNAME}/",
+    f"{CHECKPOINTS_DIRNAME}/",
+)
+#: The entries es_bench writes inside its folders (as named by single_run.py's
+#: ``models/<run_id>.zip``, report.py's pages and figures, checkpoints.py's
+#: ``checkpoints/<run_id>/``), temporary files included: inside those folders ``--fresh``
+#: deletes only these.
+_MADE_INSIDE = {
+    MODELS_DIRNAME: re.compile(rf"[0-9a-f]{{{ID_LENGTH}}}\.zip"),
+    CHECKPOINTS_DIRNAME: re.compile(rf"[0-9a-f]{{{ID_LENGTH}}}"),
+    REPORT_DIRNAME: re.compile(r"report\.md|curves_\w+\.png|grid_\w+\.png|\..+\.tmp-\d+(\.png)?"),
+}
+_SHOWN_PATH = 100
 #: Key of the stored resolved protocol (``Store.protocol_config()``) that holds every learning
 #: setting of every entry and where it came from (:func:`~es_bench.protocols.study.defaults.settings_json`).
 RESOLVED_DEFAULTS_KEY = "resolved_defaults"
@@ -89,16 +139,211 @@ def plan_protocol(loaded: LoadedProtocol) -> tuple[list[RunSpec], tuple[tuple[fl
     return expand(loaded.protocol, thresholds), thresholds
 
 
+def _shown(path: Path) -> str:
+    """A path for a one-line message (a very long one is cut in the middle)."""
+    text = str(path)
+    if len(text) <= _SHOWN_PATH:
+        return text
+    half = _SHOWN_PATH // 2
+    return f"{text[:half]}...{text[-half:]} ({len(text)} characters)"
+
+
+def _os_problem(run_dir: Path, exc: OSError, doing: str) -> ConfigError:
+    """A one-line ConfigError for an OSError met while preparing the run directory."""
+    reason = exc.strerror or type(exc).__name__
+    if exc.errno == errno.ENAMETOOLONG:
+        fix = "use a shorter --out"
+    elif exc.errno == errno.ENOTDIR:
+        fix = "a part of the path is a file, not a directory; check --out"
+    elif exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        fix = "free some space, then rerun the same command"
+    else:
+        fix = "pick a writable directory for --out"
+    return ConfigError(f"--out {_shown(run_dir)}: cannot {doing} ({reason}); {fix}")
+
+
+def resolve_run_dir(out: str | Path | None, name: str) -> Path:
+    """The run directory: ``out``, or ``runs/<protocol name>`` when it is None.
+
+    Raises:
+        ConfigError: If ``out`` is an empty string (it would mean the current directory).
+    """
+    if out is None:
+        return default_run_dir(name)
+    if not str(out).strip():
+        raise ConfigError(
+            f"--out: got {str(out)!r}, an empty path; give a run directory, e.g. --out runs/{name}"
+        )
+    return Path(out)
+
+
+def _not_a_directory(path: Path) -> str | None:
+    """What ``path`` is when it exists but is not a directory (None: a directory, or absent).
+
+    Raises:
+        ConfigError: If the path cannot even be looked at (too long, a parent is a file, ...).
+    """
+    try:
+        os.lstat(path)
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise _os_problem(path, exc, "use this path") from None
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return "a broken symbolic link"
+    if stat.S_ISDIR(mode):
+        return None
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISFIFO(mode) or stat.S_ISSOCK(mode):
+        return "a pipe or socket"
+    return "a file"
+
+
+def is_run_dir(path: Path) -> bool:
+    """Whether ``path`` (an existing directory) is one es_bench may work in.
+
+    It is when it is empty (or holds only a lock file), holds the manifest, or holds an
+    es_bench results store (a run directory made before the manifest existed).
+
+    Raises:
+        ConfigError: If the directory cannot be listed, or holds no manifest and a damaged store
+            (es_bench cannot tell whether it made it).
+    """
+    try:
+        names = {entry.name for entry in os.scandir(path)}
+    except OSError as exc:
+        raise _os_problem(path, exc, "list the directory") from None
+    if names <= {LOCK_FILENAME} or MANIFEST_FILENAME in names:
+        return True
+    if STORE_FILENAME not in names:
+        return False
+    try:
+        return is_es_bench_store(path / STORE_FILENAME)
+    except DamagedStoreError as exc:
+        raise ConfigError(
+            f"--out {_shown(path)}: no {MANIFEST_FILENAME}, and its {STORE_FILENAME} is damaged, so "
+            f"es_bench cannot tell that it made this directory ({exc}); restore it from a backup, "
+            "or move it aside and pick another --out"
+        ) from None
+
+
+def check_run_dir(run_dir: Path, fresh: bool) -> None:
+    """Refuse an ``--out`` that is not a directory, or a non-empty one es_bench did not make.
+
+    Raises:
+        ConfigError: Saying what ``--out`` is and what to give instead; nothing is written.
+    """
+    kind = _not_a_directory(run_dir)
+    if kind is not None:
+        raise ConfigError(
+            f"--out {_shown(run_dir)}: is {kind}, not a directory; give a new or existing run directory"
+        )
+    if run_dir.is_dir() and not is_run_dir(run_dir):
+        effect = "so --fresh deletes nothing there" if fresh else "so that no file of yours is overwritten"
+        raise ConfigError(
+            f"--out {_shown(run_dir)}: not empty and not an es_bench run directory (no "
+            f"{MANIFEST_FILENAME} or results store), {effect}; pick an empty or new directory"
+        )
+
+
+def make_run_dir(run_dir: Path) -> None:
+    """Create the run directory (and its parents).
+
+    Raises:
+        ConfigError: If it cannot be created (read-only, name too long, a parent is a file).
+    """
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _os_problem(run_dir, exc, "create the run directory") from None
+
+
+def write_manifest(run_dir: Path) -> Path:
+    """Write (or rewrite) the run directory's manifest, keeping its creation time.
+
+    Returns:
+        The manifest's path.
+    """
+    path = run_dir / MANIFEST_FILENAME
+    created = time.time()
+    try:
+        created = float(json.loads(path.read_text(encoding="utf-8"))["created_at"])
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    manifest = {
+        "format": 1,
+        "written_by": "es_bench",
+        "created_at": created,
+        "note": "an es-bench run directory: --fresh deletes the entries below and nothing else",
+        "entries": list(RUN_DIR_ENTRIES),
+    }
+    return write_atomic(path, json.dumps(manifest, indent=2) + "\n")
+
+
+def _manifest_entries(run_dir: Path) -> list[str]:
+    """The manifest's entries that es_bench makes (all of them without a readable manifest)."""
+    try:
+        listed = json.loads((run_dir / MANIFEST_FILENAME).read_text(encoding="utf-8"))["entries"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return list(RUN_DIR_ENTRIES)
+    return [e for e in RUN_DIR_ENTRIES if isinstance(listed, list) and e in listed]
+
+
+def _remove_made_inside(folder: Path, pattern: re.Pattern[str]) -> None:
+    """Delete what es_bench made in ``folder``, then the folder if nothing else is left.
+
+    A matching file (or link) is unlinked; a matching folder (a run's checkpoint folder, all
+    es_bench's) is removed with what it holds.
+    """
+    for entry in folder.iterdir():
+        if not pattern.fullmatch(entry.name):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
+    if not any(folder.iterdir()):
+        folder.rmdir()
+
+
+def remove_run_files(run_dir: Path) -> None:
+    """``--fresh``: delete what es_bench made in a run directory, and nothing else.
+
+    The lock file and the manifest stay (the lock is held now; the manifest is rewritten).
+
+    Raises:
+        ConfigError: If a file cannot be deleted.
+    """
+    try:
+        for entry in _manifest_entries(run_dir):
+            if entry in (LOCK_FILENAME, MANIFEST_FILENAME):
+                continue
+            path = run_dir / entry.rstrip("/")
+            if entry.endswith("/"):
+                if path.is_dir() and not path.is_symlink():
+                    _remove_made_inside(path, _MADE_INSIDE[entry.rstrip("/")])
+            elif path.is_file() or path.is_symlink():
+                path.unlink()
+    except OSError as exc:
+        raise _os_problem(run_dir, exc, "delete earlier results (--fresh)") from None
+
+
 @contextmanager
 def run_dir_lock(run_dir: Path) -> Iterator[None]:
     """Hold an exclusive lock on a run directory.
 
     Raises:
-        ConfigError: If another process holds it.
+        ConfigError: If another process holds it, or the directory cannot be written.
     """
-    run_dir.mkdir(parents=True, exist_ok=True)
+    make_run_dir(run_dir)
     path = run_dir / LOCK_FILENAME
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise _os_problem(run_dir, exc, "write in the run directory") from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -113,6 +358,20 @@ def run_dir_lock(run_dir: Path) -> Iterator[None]:
         yield
     finally:
         os.close(fd)
+
+
+def prepare_run_dir(run_dir: Path, fresh: bool) -> None:
+    """Inside the lock: ``--fresh`` deletes what es_bench made, then the manifest is written.
+
+    Raises:
+        ConfigError: If the directory cannot be written.
+    """
+    if fresh:
+        remove_run_files(run_dir)
+    try:
+        write_manifest(run_dir)
+    except OSError as exc:
+        raise _os_problem(run_dir, exc, "write in the run directory") from None
 
 
 def _record(spec: RunSpec) -> RunRecord:
@@ -160,7 +419,7 @@ def run_protocol(
         path: The protocol YAML file.
         out: The run directory (default ``runs/<name>``).
         jobs: Parallel runs (default: the protocol's ``executor.jobs``).
-        fresh: Delete earlier results in ``out`` first.
+        fresh: Delete what es_bench made in ``out`` first (and nothing else).
         progress: Show progress on stderr.
         command: The command line to record (default: ``sys.argv``).
         executor: ``"local"`` or ``"ray"`` (default: the protocol's ``executor.kind``).
@@ -174,23 +433,23 @@ def run_protocol(
 
     Raises:
         ProtocolError: Bad protocol file.
-        ConfigError: The run directory holds another protocol's results, or is in use.
+        ConfigError: ``out`` is empty, not a directory, a non-empty directory es_bench did not
+            make, not writable, in use, or holds results this protocol would change.
     """
     loaded = load_protocol(path)
     p = loaded.protocol
     specs, thresholds = plan_protocol(loaded)
     selected = _selected_entries(p.algorithms, only)
-    run_dir = Path(out) if out is not None else default_run_dir(p.name)
+    run_dir = resolve_run_dir(out, p.name)
+    check_run_dir(run_dir, fresh)
     n_jobs = jobs or p.executor.jobs
     kind = executor or p.executor.kind
     if kind == "ray":  # unset jobs: as many runs as the Ray cluster fits
         n_jobs = jobs or (p.executor.jobs if "jobs" in p.executor.model_fields_set else None)
     with run_dir_lock(run_dir):
-        if fresh:
-            remove_store(run_dir)
-            shutil.rmtree(run_dir / "models", ignore_errors=True)
-        with Store(run_dir, create=True) as store:
-            store.init_protocol(
+        prepare_run_dir(run_dir, fresh)
+        with Store(run_dir, create=True) as store:  # run_dir exists: its store.sqlite
+            grew = store.init_protocol(
                 name=p.name,
                 protocol_hash=protocol_hash(p, thresholds),
                 yaml_text=loaded.text,
@@ -201,9 +460,14 @@ def run_protocol(
                     RESOLVED_DEFAULTS_KEY: settings_json(p),
                 },
                 source_path=str(path),
+                run_ids={s.run_id for s in specs},
             )
-            (run_dir / "protocol.yaml").write_text(loaded.text, encoding="utf-8")
+            _write_protocol_copy(run_dir, loaded.text)
+            known = {r.run_id for r in store.runs()}
             store.register_runs(_record(s) for s in specs)
+            if grew and progress:
+                new = sum(s.run_id not in known for s in specs)
+                print(f"{run_dir}: the study grows by {new} run(s); finished runs are kept", file=sys.stderr)
             finished = {r.run_id for r in store.runs(status="finished")}
             todo = [
                 s for s in execution_order(specs) if s.run_id not in finished and s.entry in selected
@@ -221,4 +485,17 @@ def run_protocol(
                     result.outcomes.append(outcome)
                     display.finished(outcome)
             store.end_session(session)
+            store.checkpoint(truncate=True)  # store.sqlite alone holds the whole session
     return result
+
+
+def _write_protocol_copy(run_dir: Path, text: str) -> None:
+    """Write ``RUN_DIR/protocol.yaml`` atomically.
+
+    Raises:
+        ConfigError: If it cannot be written.
+    """
+    try:
+        write_atomic(run_dir / PROTOCOL_COPY, text)
+    except OSError as exc:
+        raise _os_problem(run_dir, exc, f"write {PROTOCOL_COPY}") from None

@@ -12,7 +12,17 @@ The flow of a run (``execute_run``):
    ratio and the machine's load average, and for each crossing the evaluation before it) and
    write final row + thresholds + ``finished`` in one transaction.
 
-A failure marks the run ``failed`` (with the error) and the next ``es-bench run`` retries it.
+A failure marks the run ``failed`` (with the error) and the next ``es-bench run`` retries it;
+the executor may also try it again at once (:mod:`~es_bench.protocols.execution.faults`: bounded
+attempts, not for es_bench's own errors, which would come back the same).
+
+Faults are contained (:class:`~es_bench.protocols.execution.faults.FaultSettings`): training and
+evaluation run under a :class:`~es_bench.protocols.execution.faults.Watchdog` that fails a run
+whose heartbeat stops (a hung env) or that overruns its time limit, and DQN/PPO training envs
+refuse NaN/inf observations (:mod:`~es_bench.protocols.execution.obs_guard`; ESAlgo's rollouts
+refuse them themselves). With checkpoints on, the run saves a checkpoint every
+``checkpoint_every_seconds`` and a run claimed again goes on from its last one
+(:mod:`~es_bench.protocols.execution.checkpoints`).
 """
 
 from __future__ import annotations
@@ -25,7 +35,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
+from es_bench.protocols.execution import checkpoints
+from es_bench.protocols.execution.checkpoints import Checkpoint, Checkpointer, Phase
 from es_bench.protocols.execution.clock import TrainingClock
+from es_bench.protocols.execution.faults import FaultSettings, Heartbeat, RunTimeout, Watchdog, retryable
 from es_bench.protocols.execution.policy_evaluation import EvalTimer, PolicyEvaluator, eval_seed
 from es_bench.protocols.results import metrics
 from es_bench.protocols.store import (
@@ -50,7 +63,20 @@ class BudgetExhausted(Exception):
 
 @dataclass(frozen=True)
 class RunOutcome:
-    """What the executor reports back about one run."""
+    """What the executor reports back about one run.
+
+    Attributes:
+        run_id: The run.
+        label: Its label.
+        status: ``"finished"``, ``"failed"`` or ``"skipped"`` (finished meanwhile).
+        final_return: The last evaluation's mean return (finished runs).
+        seconds: Training seconds (finished runs).
+        timesteps: Env steps (finished runs).
+        error: One line (failed runs).
+        attempt: The store's attempt number of this try, when it was claimed.
+        retryable: Whether trying again may help (not for es_bench's own errors).
+        resumed_from: Env steps of the checkpoint this try resumed from, or None.
+    """
 
     run_id: str
     label: str
@@ -59,6 +85,9 @@ class RunOutcome:
     seconds: float | None = None
     timesteps: int | None = None
     error: str | None = None
+    attempt: int | None = None
+    retryable: bool = False
+    resumed_from: int | None = None
 
 
 @dataclass
@@ -72,9 +101,39 @@ class _Recorder:
     evaluator: PolicyEvaluator
     schedule: EvalTimer
     progress: ProgressFn | None
+    heartbeat: Heartbeat | None = None
     points: list[CurvePoint] = field(default_factory=list)
     last_progress: float = 0.0
     load_readings: list[float] = field(default_factory=list)
+
+    def resume_from(self, ckpt: Checkpoint) -> None:
+        """Take the curve, load readings and evaluation schedule position of a checkpoint.
+
+        The schedule's next due point depends only on the last evaluation, so marking it again
+        puts the timer where it was.
+        """
+        self.points = list(ckpt.points)
+        self.load_readings = list(ckpt.load_readings)
+        if self.points:
+            last = self.points[-1]
+            self.schedule.mark(last.timesteps, last.seconds)
+
+    def beat(self, steps: int | None = None) -> None:
+        """Beat the run's heartbeat (if it has one)."""
+        if self.heartbeat is not None:
+            self.heartbeat.beat(steps)
+
+    def _beating(self, obs_transform: Any) -> Any:
+        """``obs_transform`` that also beats the heartbeat at every evaluation step."""
+        if self.heartbeat is None:
+            return obs_transform
+        beat = self.heartbeat.beat
+
+        def transform(obs: Any) -> Any:
+            beat()
+            return obs if obs_transform is None else obs_transform(obs)
+
+        return transform
 
     def read_load(self) -> None:
         """Note the machine's 1-minute load average (at the start, each evaluation, the end)."""
@@ -86,7 +145,7 @@ class _Recorder:
         seconds, cpu = self.clock.seconds(), self.clock.cpu_seconds()
         self.read_load()
         with self.clock.paused():
-            result = self.evaluator.evaluate(model, obs_transform)
+            result = self.evaluator.evaluate(model, self._beating(obs_transform))
         point = CurvePoint(
             run_id=self.spec.run_id,
             eval_index=len(self.points),
@@ -130,29 +189,39 @@ class _Recorder:
 
 def _make_callback(
     recorder: _Recorder,
-    phase: str,
-    step_offset: int,
+    phase: Phase,
     max_steps: int | None,
     max_seconds: float | None,
     obs_transform: Callable[[], Any],
+    checkpointer: Checkpointer | None = None,
 ):
-    """An SB3 callback: evaluations on schedule, the budget, progress; built lazily (imports SB3)."""
+    """An SB3 callback: evaluations on schedule, the budget, progress, heartbeat, checkpoints.
+
+    Built lazily (imports SB3). Checkpoints are taken at the start of a rollout (between two
+    generations of ES, two ``train_freq`` cycles of DQN, two rollouts of PPO), where the model
+    holds no half-collected data.
+    """
     from stable_baselines3.common.callbacks import BaseCallback
 
     class ProtocolCallback(BaseCallback):
-        """Evaluate on schedule, stop at the budget, report progress."""
+        """Evaluate on schedule, stop at the budget, report progress, take checkpoints."""
 
         def __init__(self) -> None:
             super().__init__(verbose=0)
             self.stop_reason: str | None = None
 
+        def _on_rollout_start(self) -> None:
+            if checkpointer is not None and checkpointer.due():
+                checkpointer.save(self.model, phase)
+
         def _on_step(self) -> bool:
             if self.stop_reason is not None:  # the algorithm ignored our False
                 raise BudgetExhausted(self.stop_reason)
-            steps = step_offset + self.model.num_timesteps
+            steps = phase.offset + self.model.num_timesteps
+            recorder.beat(steps)
             seconds = recorder.clock.seconds()
             if recorder.schedule.due(steps, seconds):
-                recorder.evaluate(self.model, phase, steps, obs_transform())
+                recorder.evaluate(self.model, phase.name, steps, obs_transform())
                 seconds = recorder.clock.seconds()
             if max_steps is not None and self.model.num_timesteps >= max_steps:
                 self.stop_reason = "timesteps"
@@ -160,7 +229,7 @@ def _make_callback(
                 self.stop_reason = "seconds"
             if self.stop_reason is not None:
                 return False
-            recorder.report(phase, steps)
+            recorder.report(phase.name, steps)
             return True
 
     return ProtocolCallback()
@@ -218,11 +287,14 @@ def _train_env(env_id: str, env_kwargs: dict[str, Any], n_envs: int, seed: int, 
 
     On an env of ``es_bench.envs.sb3_vec_env.EXACT_NATIVE_ENV_IDS`` (FlappyBird-v0) all sub-envs
     step in one NumPy call, with bit for bit the results of SB3's ``make_vec_env``, which every
-    other env gets.
+    other env gets. Under VecNormalize, :class:`~es_bench.protocols.execution.obs_guard.FiniteObservations`
+    refuses NaN/inf observations (it passes everything else through unchanged).
     """
     from es_bench.envs.sb3_vec_env import make_sb3_vec_env  # imports SB3: built lazily
+    from es_bench.protocols.execution.obs_guard import FiniteObservations
 
-    venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
+    raw = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
+    venv = FiniteObservations(raw)
     if vec_norm is not None:
         from stable_baselines3.common.vec_env import VecNormalize
 
@@ -261,13 +333,30 @@ def build_model(
         vec_normalize: VecNormalize kwargs, or None.
     """
     cls = algos.resolve_algorithm(algo)
+    env = _model_env(algo, env_id, env_kwargs, n_envs, seed, vec_normalize)
+    return cls(policy, env, seed=seed, verbose=0, **kwargs)
+
+
+def _model_env(
+    algo: str, env_id: str, env_kwargs: dict[str, Any], n_envs: int, seed: int, vec_normalize: Any
+) -> Any:
+    """What a model of ``algo`` is built on: an env id or ``gym.Env`` for ESAlgo, a VecEnv for SB3."""
     if algos.canonical_name(algo) == "ESAlgo":
         import gymnasium as gym
 
-        env: Any = gym.make(env_id, **env_kwargs) if env_kwargs else env_id
+        return gym.make(env_id, **env_kwargs) if env_kwargs else env_id
+    return _train_env(env_id, env_kwargs, n_envs, seed, vec_normalize)
+
+
+def _restore(spec: RunSpec, ckpt: Checkpoint) -> Any:
+    """The model of a checkpoint, on an env built as the run built it (VecNormalize from the checkpoint)."""
+    pre = spec.pretrain
+    if ckpt.phase.name == "pretrain" and pre is not None:
+        algo, env_kwargs = pre.algo, pre.env_kwargs
     else:
-        env = _train_env(env_id, env_kwargs, n_envs, seed, vec_normalize)
-    return cls(policy, env, seed=seed, verbose=0, **kwargs)
+        algo, env_kwargs = spec.algo, spec.env_kwargs
+    env = _model_env(algo, spec.env_id, env_kwargs, spec.n_envs, spec.seed, None)
+    return checkpoints.load_model(ckpt, algos.resolve_algorithm(algo), env)
 
 
 def _kwargs(hyperparams: dict[str, Any], policy_kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -278,29 +367,58 @@ def _kwargs(hyperparams: dict[str, Any], policy_kwargs: dict[str, Any]) -> dict[
     return kwargs
 
 
-def _learn(model: Any, total: int, callback: Any) -> str:
-    """``model.learn`` that treats BudgetExhausted as a normal stop; returns the stop reason."""
+def _learn(model: Any, max_steps: int | None, callback: Any, resumed: bool = False) -> str:
+    """``model.learn`` up to ``max_steps`` (None: unbounded), BudgetExhausted a normal stop.
+
+    A model resumed from a checkpoint goes on (``reset_num_timesteps=False``) for what is left,
+    so its learning-rate and exploration schedules see the same total as an uninterrupted run.
+    On a failure, an ES model's worker processes are stopped. Returns the stop reason.
+    """
+    total = max_steps or UNBOUNDED_STEPS
     try:
-        model.learn(total_timesteps=total, callback=callback, progress_bar=False)
+        if resumed:
+            total = max(total - int(model.num_timesteps), 0)
+        model.learn(
+            total_timesteps=total, callback=callback, progress_bar=False, reset_num_timesteps=not resumed
+        )
     except BudgetExhausted:
         pass
+    except BaseException:
+        close = getattr(model, "close", None)
+        if callable(close):
+            close()
+        raise
     return callback.stop_reason or "timesteps"
 
 
-def _pretrain(spec: RunSpec, pre: PretrainSpec, recorder: _Recorder) -> Any:
-    """Train the ES phase (evaluations in phase ``pretrain``) and return the ES model."""
-    es = build_model(
-        pre.algo,
-        pre.policy,
-        spec.env_id,
-        pre.env_kwargs,
-        _kwargs(pre.hyperparams, pre.policy_kwargs),
-        seed=spec.seed,
+def _pretrain(
+    spec: RunSpec,
+    pre: PretrainSpec,
+    recorder: _Recorder,
+    checkpointer: Checkpointer | None = None,
+    resume: Checkpoint | None = None,
+) -> Any:
+    """Train the ES phase (evaluations in phase ``pretrain``) and return the ES model.
+
+    With ``resume`` (a checkpoint of this phase), the ES model goes on from it.
+    """
+    if resume is not None:
+        es = _restore(spec, resume)
+    else:
+        es = build_model(
+            pre.algo,
+            pre.policy,
+            spec.env_id,
+            pre.env_kwargs,
+            _kwargs(pre.hyperparams, pre.policy_kwargs),
+            seed=spec.seed,
+        )
+        if spec.eval["at_start"]:
+            recorder.evaluate(es, "pretrain", 0, _obs_transform_of(es))
+    cb = _make_callback(
+        recorder, Phase("pretrain"), pre.timesteps, pre.seconds, lambda: _obs_transform_of(es), checkpointer
     )
-    if spec.eval["at_start"]:
-        recorder.evaluate(es, "pretrain", 0, _obs_transform_of(es))
-    cb = _make_callback(recorder, "pretrain", 0, pre.timesteps, pre.seconds, lambda: _obs_transform_of(es))
-    _learn(es, pre.timesteps or UNBOUNDED_STEPS, cb)
+    _learn(es, pre.timesteps, cb, resumed=resume is not None)
     return es
 
 
@@ -342,40 +460,72 @@ def _transfer(spec: RunSpec, pre: PretrainSpec, es: Any) -> tuple[Any, int]:
     return model, prefill
 
 
-def train_run(spec: RunSpec, recorder: _Recorder) -> tuple[Any, FinalMetrics]:
-    """Train one run (with its ES phase, if any), evaluating on schedule."""
-    clock = recorder.clock
-    offset, pretrain_seconds, reason = 0, 0.0, "timesteps"
-    budget_steps, budget_seconds = spec.budget_timesteps, spec.budget_seconds
+def _train_budget(spec: RunSpec, phase: Phase) -> tuple[int | None, float | None]:
+    """The train phase's step budget (of the model's own steps) and its limit on the run's seconds."""
+    budget_steps, max_seconds = spec.budget_timesteps, spec.budget_seconds
+    pre = spec.pretrain
+    if pre is not None and pre.counts_toward_budget and budget_steps is not None:
+        budget_steps = max(budget_steps - phase.offset, 1)
+    if max_seconds is not None and pre is not None and not pre.counts_toward_budget:
+        max_seconds += phase.pretrain_seconds
+    return budget_steps, max_seconds
+
+
+def _start_training(
+    spec: RunSpec,
+    recorder: _Recorder,
+    checkpointer: Checkpointer | None,
+    resume: Checkpoint | None,
+) -> tuple[Any, Phase]:
+    """The model to train in phase ``train`` and where the run stands (ES phase done, if any)."""
+    if resume is not None and resume.phase.name == "train":
+        return _restore(spec, resume), resume.phase
     pre = spec.pretrain
     if pre is not None:
-        es = _pretrain(spec, pre, recorder)
+        es = _pretrain(spec, pre, recorder, checkpointer, resume)
         model, prefill = _transfer(spec, pre, es)
-        offset = int(es.num_timesteps) + prefill
-        pretrain_seconds = clock.seconds()  # ES phase + transfer + prefill
-        recorder.evaluate(model, "train", offset, _obs_transform_of(model))
-        if pre.counts_toward_budget:
-            budget_steps = None if budget_steps is None else max(budget_steps - offset, 1)
-    else:
-        model = build_model(
-            spec.algo,
-            spec.policy,
-            spec.env_id,
-            spec.env_kwargs,
-            _kwargs(spec.hyperparams, spec.policy_kwargs),
-            seed=spec.seed,
-            n_envs=spec.n_envs,
-            vec_normalize=spec.vec_normalize,
-        )
-        if spec.eval["at_start"]:
-            recorder.evaluate(model, "train", 0, _obs_transform_of(model))
-    max_seconds = budget_seconds
-    if max_seconds is not None and pre is not None and not pre.counts_toward_budget:
-        max_seconds += pretrain_seconds
-    cb = _make_callback(
-        recorder, "train", offset, budget_steps, max_seconds, lambda: _obs_transform_of(model)
+        # ES phase + transfer + prefill
+        phase = Phase("train", int(es.num_timesteps) + prefill, recorder.clock.seconds())
+        recorder.evaluate(model, "train", phase.offset, _obs_transform_of(model))
+        return model, phase
+    model = build_model(
+        spec.algo,
+        spec.policy,
+        spec.env_id,
+        spec.env_kwargs,
+        _kwargs(spec.hyperparams, spec.policy_kwargs),
+        seed=spec.seed,
+        n_envs=spec.n_envs,
+        vec_normalize=spec.vec_normalize,
     )
-    reason = _learn(model, budget_steps or UNBOUNDED_STEPS, cb)
+    if spec.eval["at_start"]:
+        recorder.evaluate(model, "train", 0, _obs_transform_of(model))
+    return model, Phase("train")
+
+
+def train_run(
+    spec: RunSpec,
+    recorder: _Recorder,
+    checkpointer: Checkpointer | None = None,
+    resume: Checkpoint | None = None,
+) -> tuple[Any, FinalMetrics]:
+    """Train one run (with its ES phase, if any), evaluating on schedule.
+
+    Args:
+        spec: The run.
+        recorder: Its recorder (with the curve of ``resume`` already in it).
+        checkpointer: Takes the run's checkpoints, or None for none.
+        resume: The checkpoint to go on from, or None to start from zero.
+    """
+    clock = recorder.clock
+    model, phase = _start_training(spec, recorder, checkpointer, resume)
+    offset, pretrain_seconds = phase.offset, phase.pretrain_seconds
+    budget_steps, max_seconds = _train_budget(spec, phase)
+    cb = _make_callback(
+        recorder, phase, budget_steps, max_seconds, lambda: _obs_transform_of(model), checkpointer
+    )
+    resumed = resume is not None and resume.phase.name == "train"
+    reason = _learn(model, budget_steps, cb, resumed=resumed)
     steps = offset + int(model.num_timesteps)
     if not recorder.points or recorder.points[-1].timesteps != steps:
         recorder.evaluate(model, "train", steps, _obs_transform_of(model))
@@ -451,37 +601,74 @@ def execute_run(
     session_id: int | None,
     progress: ProgressFn | None = None,
     store: RunRecorder | None = None,
+    faults: FaultSettings | None = None,
 ) -> RunOutcome:
     """Execute one run and record it in the run directory's store.
 
-    Never raises for a failure inside the run: the run is marked ``failed`` instead.
+    Never raises for a failure inside the run: the run is marked ``failed`` instead (a hang
+    or an overrun caught by the watchdog included).
 
     Args:
         spec: The run.
-        run_dir: The run directory (models are saved under ``run_dir/models``).
+        run_dir: The run directory (models are saved under ``run_dir/models``, checkpoints
+            under ``run_dir/checkpoints``).
         session_id: The ``es-bench run`` session claiming the run.
-        progress: Receives progress events, if given.
+        progress: Receives progress events (and heartbeats, ``"event": "heartbeat"``), if given.
         store: Where the rows go (default: the store of ``run_dir``, opened here). It is
-            closed when the run ends.
+            closed when the run ends. Checkpoints are taken only with a :class:`Store` (a
+            relay's scratch directory would not outlive the task).
+        faults: Timeouts and checkpoints (default: :meth:`FaultSettings.from_env`).
     """
+    faults = FaultSettings.from_env() if faults is None else faults
     store = Store(run_dir) if store is None else store
     try:
+        keep = faults.checkpoint_every_seconds is not None and isinstance(store, Store)
+        resume = checkpoints.resumable(run_dir, spec.run_id, store) if keep else None
         try:
             attempt = store.claim_run(spec.run_id, session_id)
         except StaleAttemptError:
             return RunOutcome(spec.run_id, spec.label, "skipped")
-        if progress is not None:
-            progress(
-                {
-                    "event": "start",
-                    "run_id": spec.run_id,
-                    "label": spec.label,
-                    "budget_steps": spec.budget_timesteps,
-                    "budget_seconds": spec.budget_seconds,
-                }
-            )
-        evaluator = None
-        try:
+        if resume is not None:
+            checkpoints.rewrite_curve(store, resume, attempt)
+        elif keep:
+            checkpoints.discard(run_dir, spec.run_id)  # an unusable one: start from zero
+        _start_event(spec, progress, resume)
+        return _attempt(spec, run_dir, store, attempt, progress, faults, resume, keep)
+    finally:
+        store.close()
+
+
+def _start_event(spec: RunSpec, progress: ProgressFn | None, resume: Checkpoint | None) -> None:
+    if progress is not None:
+        progress(
+            {
+                "event": "start",
+                "run_id": spec.run_id,
+                "label": spec.label,
+                "budget_steps": spec.budget_timesteps,
+                "budget_seconds": spec.budget_seconds,
+                "resumed_from": None if resume is None else resume.run_steps,
+            }
+        )
+
+
+def _attempt(
+    spec: RunSpec,
+    run_dir: str | Path,
+    store: RunRecorder,
+    attempt: int,
+    progress: ProgressFn | None,
+    faults: FaultSettings,
+    resume: Checkpoint | None,
+    keep: bool,
+) -> RunOutcome:
+    """Train, evaluate and record one claimed attempt; a failure is recorded, not raised."""
+    resumed_from = None if resume is None else resume.run_steps
+    evaluator = None
+    try:
+        _warm_imports(spec)  # imports are not training time
+        heartbeat = Heartbeat(spec.run_id, progress)
+        with Watchdog(heartbeat, faults):
             ev = spec.eval
             evaluator = PolicyEvaluator(
                 spec.env_id,
@@ -491,45 +678,57 @@ def execute_run(
                 max_episode_steps=ev["max_episode_steps"],
                 seed=eval_seed(spec.seed),
             )
-            _warm_imports(spec)  # imports are not training time
-            clock = TrainingClock()
+            clock = TrainingClock(None if resume is None else resume.clock)
             recorder = _Recorder(
-                spec,
-                store,
-                attempt,
-                clock,
-                evaluator,
-                EvalTimer.from_schedule(ev),
-                progress,
+                spec, store, attempt, clock, evaluator, EvalTimer.from_schedule(ev), progress, heartbeat
             )
+            if resume is not None:
+                recorder.resume_from(resume)
             recorder.read_load()
-            model, final = train_run(spec, recorder)
-            if spec.save_models:
-                models = Path(run_dir) / "models"
-                models.mkdir(parents=True, exist_ok=True)
-                model.save(models / f"{spec.run_id}.zip")
-            thresholds = crossing_records(
-                metrics.thresholds_from_curve(spec.run_id, recorder.points, spec.thresholds),
-                recorder.points,
-                spec.trivial_return,
-            )
-            store.finish_run(spec.run_id, attempt, final, thresholds)
-            return RunOutcome(
-                spec.run_id,
-                spec.label,
-                "finished",
-                final.final_return_mean,
-                final.seconds,
-                final.timesteps,
-            )
-        except StaleAttemptError:
-            raise
-        except Exception as exc:  # any failure inside a run: record it, let the others go on
-            message = " ".join(f"{type(exc).__name__}: {exc}".split())
-            store.fail_run(spec.run_id, attempt, message + "\n" + traceback.format_exc())
-            return RunOutcome(spec.run_id, spec.label, "failed", error=message)
-        finally:
-            if evaluator is not None:
-                evaluator.close()
+            checkpointer = None
+            if keep:
+                every = float(faults.checkpoint_every_seconds)  # type: ignore[arg-type]
+                checkpointer = Checkpointer(run_dir, spec.run_id, attempt, every, recorder, resume)
+            model, final = train_run(spec, recorder, checkpointer, resume)
+        if spec.save_models:
+            models = Path(run_dir) / "models"
+            models.mkdir(parents=True, exist_ok=True)
+            model.save(models / f"{spec.run_id}.zip")
+        thresholds = crossing_records(
+            metrics.thresholds_from_curve(spec.run_id, recorder.points, spec.thresholds),
+            recorder.points,
+            spec.trivial_return,
+        )
+        store.finish_run(spec.run_id, attempt, final, thresholds)
+        if keep:
+            checkpoints.discard(run_dir, spec.run_id)
+        return RunOutcome(
+            spec.run_id,
+            spec.label,
+            "finished",
+            final.final_return_mean,
+            final.seconds,
+            final.timesteps,
+            attempt=attempt,
+            resumed_from=resumed_from,
+        )
+    except StaleAttemptError:
+        raise
+    except (Exception, RunTimeout) as exc:  # any failure inside a run: record it, let the others go on
+        again = retryable(exc)
+        if keep and not again:  # a retry would fail the same way: the next one starts from zero
+            checkpoints.discard(run_dir, spec.run_id)
+        message = " ".join(f"{type(exc).__name__}: {exc}".split())
+        store.fail_run(spec.run_id, attempt, message + "\n" + traceback.format_exc())
+        return RunOutcome(
+            spec.run_id,
+            spec.label,
+            "failed",
+            error=message,
+            attempt=attempt,
+            retryable=again,
+            resumed_from=resumed_from,
+        )
     finally:
-        store.close()
+        if evaluator is not None:
+            evaluator.close()

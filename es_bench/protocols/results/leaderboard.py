@@ -23,16 +23,18 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
+from es_bench.errors import ConfigError
 from es_bench.protocols.results import conditions
 from es_bench.protocols.results.formatting import format_fraction, format_number, markdown_table
 from es_bench.protocols.results.loading import Results, budget_text, load_results
-from es_bench.protocols.results.report import write_learning_curve_plots
+from es_bench.protocols.results.report import write_learning_curve_plots, writing_to
 from es_bench.protocols.results.summary import (
     HORIZON_NOTE,
     IQM_NOTE,
     GroupSummary,
     summarize,
 )
+from es_bench.protocols.store import write_atomic
 
 __all__ = ["LEADERBOARD_FRACTION", "SOURCES_FILENAME", "env_slug", "write_leaderboards"]
 
@@ -233,8 +235,7 @@ def _env_page(env_id: str, results: Sequence[Results], out_dir: Path) -> list[Pa
             f"![{result.protocol_name} vs env steps]({slug}/{paths['steps'].name})",
             "",
         ]
-    page = out_dir / f"{slug}.md"
-    page.write_text("\n".join(lines).rstrip("\n") + "\n", encoding="utf-8")
+    page = write_atomic(out_dir / f"{slug}.md", "\n".join(lines).rstrip("\n") + "\n")
     return [page, *written]
 
 
@@ -247,8 +248,22 @@ def _source_line(run_dir: Path, out_dir: Path) -> str:
     return Path(rel).as_posix()
 
 
+def _output_folder(out_dir: Path) -> None:
+    """Create the leaderboards' folder.
+
+    Raises:
+        ConfigError: If ``out_dir`` exists as something other than a folder, or cannot be created.
+    """
+    if (out_dir.exists() or out_dir.is_symlink()) and not out_dir.is_dir():
+        raise ConfigError(f"--out {out_dir}: exists and is not a folder; give a folder for the leaderboards")
+    with writing_to(out_dir, "leaderboards", "pick a writable folder for --out"):
+        out_dir.mkdir(parents=True, exist_ok=True)
+
+
 def write_leaderboards(run_dirs: list[Path], out_dir: Path) -> list[Path]:
     """Write a leaderboard page per env, its plots and ``sources.txt`` from run directories.
+
+    The stores are opened read-only; every file is written atomically (:func:`write_atomic`).
 
     Args:
         run_dirs: ``--out`` directories of ``es-bench run`` (each holds a ``store.sqlite``).
@@ -259,20 +274,19 @@ def write_leaderboards(run_dirs: list[Path], out_dir: Path) -> list[Path]:
         Every file written, env pages first (sorted by env id), then ``sources.txt``.
 
     Raises:
-        ConfigError: If a directory holds no results store.
+        ConfigError: If a directory holds no results store, or ``out_dir`` cannot be written.
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     loaded = [load_results(Path(d)) for d in run_dirs]
+    out_dir = Path(out_dir)
+    _output_folder(out_dir)
     by_env: dict[str, list[Results]] = {}
     for r in loaded:
         by_env.setdefault(r.env_id, []).append(r)
     written: list[Path] = []
-    for env_id in sorted(by_env):
-        results = sorted(by_env[env_id], key=lambda r: (r.protocol_name, r.name, r.command))
-        written += _env_page(env_id, results, out_dir)
-    sources = out_dir / SOURCES_FILENAME
-    lines = sorted({_source_line(Path(d), out_dir) for d in run_dirs})
-    sources.write_text("".join(f"{line}\n" for line in lines), encoding="utf-8")
-    written.append(sources)
+    with writing_to(out_dir, "leaderboards", "pick a writable folder for --out"):
+        for env_id in sorted(by_env):
+            results = sorted(by_env[env_id], key=lambda r: (r.protocol_name, r.name, r.command))
+            written += _env_page(env_id, results, out_dir)
+        lines = sorted({_source_line(Path(d), out_dir) for d in run_dirs})
+        written.append(write_atomic(out_dir / SOURCES_FILENAME, "".join(f"{line}\n" for line in lines)))
     return written

@@ -27,8 +27,8 @@ __all__ = [
     "Group",
     "Results",
     "RunData",
-    "dig",
     "budget_text",
+    "dig",
     "load_results",
     "provenance_fields",
 ]
@@ -236,9 +236,9 @@ def load_results(run_dir: Path) -> Results:
         The grouped results.
 
     Raises:
-        ConfigError: If the directory holds no store.
+        ConfigError: If the directory holds no store, or it is foreign or damaged.
     """
-    with Store(run_dir) as store:
+    with Store(run_dir, readonly=True) as store:  # a report never changes the store on disk
         protocol = store.protocol_config()
         protocol_name = store.protocol_name() or Path(run_dir).name
         sessions = store.sessions()

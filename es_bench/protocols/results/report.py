@@ -11,18 +11,26 @@ not finish. Thresholds say their definition and are marked where a trivial polic
 the crossings' resolution is shown when the store recorded it.
 
 The output depends only on the stored results: no "now" timestamps, seeded bootstraps, fixed
-ordering (protocol order), byte-stable PNGs — rerunning gives identical files.
+ordering (protocol order), byte-stable PNGs — rerunning gives identical files. The store is
+opened read-only, and every file is written atomically (a temporary file in the same folder,
+then ``os.replace``): a reader or a crash never sees half a report. A folder that cannot be
+written (read-only, full disk) is one :class:`~es_bench.errors.ConfigError` line.
 """
 
 from __future__ import annotations
 
+import errno
 import math
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 from matplotlib.typing import ColorType
 
+from es_bench.errors import ConfigError
 from es_bench.protocols.results import conditions, plots
 from es_bench.protocols.results.formatting import format_fraction, format_number, markdown_table
 from es_bench.protocols.results.loading import Group, Results, budget_text, load_results
@@ -36,13 +44,16 @@ from es_bench.protocols.results.summary import (
     stable_seed,
     summarize,
 )
+from es_bench.protocols.store import write_atomic
 
 __all__ = [
     "REPORT_DIRNAME",
+    "atomic_figure",
     "curve_groups",
     "group_colors",
     "write_learning_curve_plots",
     "write_report",
+    "writing_to",
 ]
 
 REPORT_DIRNAME = "report"
@@ -53,6 +64,46 @@ AXES = {
     "steps": "env steps",
 }
 """Learning-curve x axes: file suffix -> axis label."""
+
+
+@contextmanager
+def writing_to(folder: Path, what: str, fix: str) -> Iterator[None]:
+    """Turn an OSError met while writing ``what`` into ``folder`` into one ConfigError line.
+
+    Args:
+        folder: The folder being written.
+        what: What is written (``"report"``, ``"leaderboards"``).
+        fix: What to do when the folder is not writable.
+
+    Raises:
+        ConfigError: Naming the folder, the reason and the fix (free space on a full disk).
+    """
+    try:
+        yield
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            fix = "free some space and run the command again"
+        raise ConfigError(f"{folder}: cannot write the {what} ({reason}); {fix}") from None
+
+
+def atomic_figure(path: Path, draw: Callable[[Path], object]) -> Path:
+    """Have ``draw`` save a figure to a temporary file beside ``path``, then rename it into place.
+
+    Args:
+        path: The figure's file (its suffix chooses the format).
+        draw: Saves the figure to the path it is given.
+
+    Returns:
+        ``path``.
+    """
+    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
+    try:
+        draw(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
 
 
 def group_colors(results: Results) -> dict[str, ColorType]:
@@ -117,14 +168,15 @@ def write_learning_curve_plots(results: Results, out_dir: Path, stem: str = "cur
     }
     paths = {}
     for axis, xlabel in AXES.items():
-        paths[axis] = plots.plot_learning_curves(
+        draw = partial(
+            plots.plot_learning_curves,
             curve_groups(results, axis),
-            out_dir / f"{stem}_{axis}.png",
             xlabel=xlabel,
             title=f"{results.env_id} — {results.protocol_name}",
             thresholds=thresholds,
             seed=stable_seed(results.protocol_name, axis) % 2**16,
         )
+        paths[axis] = atomic_figure(out_dir / f"{stem}_{axis}.png", draw)
     return paths
 
 
@@ -377,22 +429,24 @@ def _grid_section(
     written = []
     budget_top = max((r.final.seconds for s in with_runs for r in s.group.runs), default=None)
     for i, f in enumerate(results.fractions):
-        path = plots.plot_grid_robustness(
+        draw = partial(
+            plots.plot_grid_robustness,
             _grid_points(with_runs, f, colors),
-            out_dir / f"grid_time_{i}.png",
             ylabel=f"time to {format_fraction(f)} of optimal [s]",
             title=f"{results.env_id}: time to {format_fraction(f)} of optimal",
             censor_level=budget_top,
         )
+        path = atomic_figure(out_dir / f"grid_time_{i}.png", draw)
         written.append(path)
         lines += [f"![time to {format_fraction(f)} per configuration]({path.name})", ""]
-    path = plots.plot_grid_robustness(
+    draw = partial(
+        plots.plot_grid_robustness,
         _final_points(with_runs, colors),
-        out_dir / "grid_final_return.png",
         ylabel="final evaluation return",
         title=f"{results.env_id}: final return",
         show_counts=False,
     )
+    path = atomic_figure(out_dir / "grid_final_return.png", draw)
     written.append(path)
     lines += [f"![final return per configuration]({path.name})", ""]
     for f in results.fractions:
@@ -455,18 +509,29 @@ def write_report(run_dir: Path) -> Path:
     """Write ``RUN_DIR/report/report.md`` and its PNG figures from the run's store.
 
     Args:
-        run_dir: The ``--out`` directory of an ``es-bench run``.
+        run_dir: The ``--out`` directory of an ``es-bench run`` (or its store file).
 
     Returns:
         The path of ``report.md``.
 
     Raises:
-        ConfigError: If the directory holds no results store.
+        ConfigError: If the directory holds no results store, or the report folder cannot be
+            written (read-only directory, full disk).
     """
     run_dir = Path(run_dir)
     results = load_results(run_dir)
-    out_dir = (run_dir.parent if run_dir.suffix == ".sqlite" else run_dir) / REPORT_DIRNAME
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = (run_dir.parent if run_dir.is_file() else run_dir) / REPORT_DIRNAME  # beside a store file
+    fix = (
+        "make the run directory writable, or copy it somewhere writable and run `es-bench report` "
+        "there (the results are not touched)"
+    )
+    with writing_to(out_dir, "report", fix):
+        out_dir.mkdir(parents=True, exist_ok=True)
+        return write_atomic(out_dir / "report.md", _report_text(results, out_dir))
+
+
+def _report_text(results: Results, out_dir: Path) -> str:
+    """The markdown report, with its figures drawn into ``out_dir``."""
     summaries = [summarize(g, results.fractions) for g in results.groups if g.runs]
     lines = _header(results, results.groups)
     lines += ["## Learning curves", ""]
@@ -491,6 +556,4 @@ def write_report(run_dir: Path) -> Path:
     else:
         lines += ["No finished runs yet.", ""]
     lines += _unfinished_section(results)
-    path = out_dir / "report.md"
-    path.write_text("\n".join(lines).rstrip("\n") + "\n", encoding="utf-8")
-    return path
+    return "\n".join(lines).rstrip("\n") + "\n"

@@ -76,42 +76,73 @@ attempt number, so a stale writer can never mix into a newer attempt; the ``fina
 thresholds and the ``finished`` status land in one transaction. A rerun redoes every run that is
 not ``finished``; a finished run is never touched again (unless ``--fresh``).
 
-Read API (stable; the reports use only this): ``Store(path)`` with ``path`` the run directory
-or the ``.sqlite`` file, then :meth:`Store.runs`, :meth:`Store.run`, :meth:`Store.curve`,
-:meth:`Store.curves`, :meth:`Store.final_metrics`, :meth:`Store.thresholds`,
-:meth:`Store.protocol_config`, :meth:`Store.protocol_yaml`, :meth:`Store.protocol_name`,
-:meth:`Store.provenance`, :meth:`Store.sessions`. They return the frozen dataclasses below and
-plain dicts.
+Durability: after each finished run the WAL is checkpointed (``PRAGMA wal_checkpoint(PASSIVE)``,
+which waits for no one), and at the end of an ``es-bench run`` session it is truncated, so
+``store.sqlite`` on its own (copied, committed to git, or left by a ``kill -9``) holds every
+finished run. ``Store.backup(FILE)`` (``es-bench backup RUN_DIR FILE``) writes a consistent copy
+with SQLite's backup API into one self-contained file.
+
+Opening: an existing file is checked before anything is written (SQLite header, es_bench
+``meta`` table, schema version), so a foreign or corrupt ``store.sqlite`` is refused with the
+way out and never switched to WAL. A non-empty WAL beside it is checked too (:mod:`.backup`
+says what SQLite can and cannot detect), and so is the database (``PRAGMA quick_check``): a
+damaged WAL that SQLite would silently roll back is reported instead. ``Store(path,
+readonly=True)`` (reports, leaderboards, backups) opens it with ``mode=ro`` (``immutable`` when
+no WAL file exists, so nothing is created beside it) and never migrates it. Machine errors
+(full disk, locked, read-only, damaged) raise :class:`StoreError` with a one-line message.
+
+Growing a study: ``Store.init_protocol(..., run_ids=...)`` accepts a changed protocol when every
+run already in the store is still in ``run_ids`` and the env and thresholds are unchanged (new
+seeds, grid values or entries); anything else is refused with what changed.
+
+Read API (stable; the reports use only this): ``Store(path)`` (or ``Store(path,
+readonly=True)``) with ``path`` the run directory or the ``.sqlite`` file, then
+:meth:`Store.runs`, :meth:`Store.run`, :meth:`Store.curve`, :meth:`Store.curves`,
+:meth:`Store.final_metrics`, :meth:`Store.thresholds`, :meth:`Store.protocol_config`,
+:meth:`Store.protocol_yaml`, :meth:`Store.protocol_name`, :meth:`Store.provenance`,
+:meth:`Store.sessions`. They return the frozen dataclasses below and plain dicts.
 """
 
 from __future__ import annotations
 
+from es_bench.protocols.store.backup import write_atomic
 from es_bench.protocols.store.database import (
     SCHEMA_VERSION,
+    STORE_COMPANIONS,
     STORE_FILENAME,
     Store,
+    describe_sqlite_error,
+    is_es_bench_store,
     remove_store,
     store_path,
 )
 from es_bench.protocols.store.records import (
     CurvePoint,
+    DamagedStoreError,
     FinalMetrics,
     RunRecord,
     SessionRecord,
     StaleAttemptError,
+    StoreError,
     ThresholdRecord,
 )
 
 __all__ = [
     "SCHEMA_VERSION",
+    "STORE_COMPANIONS",
     "STORE_FILENAME",
     "CurvePoint",
+    "DamagedStoreError",
     "FinalMetrics",
     "RunRecord",
     "SessionRecord",
     "StaleAttemptError",
     "Store",
+    "StoreError",
     "ThresholdRecord",
+    "describe_sqlite_error",
+    "is_es_bench_store",
     "remove_store",
     "store_path",
+    "write_atomic",
 ]

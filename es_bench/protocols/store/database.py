@@ -1,33 +1,54 @@
 """The SQLite database of one run directory: :class:`Store`, its schema and its transactions.
 
 The schema, the crash-safety rules and the read API are documented in
-:mod:`es_bench.protocols.store`. The module is a little over 500 lines because :class:`Store` is
-one class: every write is a transaction guarded by the run's attempt number, and keeping them
-side by side is what makes the crash-safety rules checkable by reading.
+:mod:`es_bench.protocols.store`. The module is long because :class:`Store` is one class: every
+write is a transaction guarded by the run's attempt number, and keeping them side by side is
+what makes the crash-safety rules checkable by reading. How a store is opened (checked before
+anything is written, read-only for reports) and how a study may grow are here too; the WAL
+check, the backup copy and atomic file writes are in :mod:`.backup`.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import sqlite3
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from es_bench.errors import ConfigError
+from es_bench.protocols.store.backup import copy_database, wal_damage, wal_path, wal_size
 from es_bench.protocols.store.records import (
     CurvePoint,
+    DamagedStoreError,
     FinalMetrics,
     RunRecord,
     SessionRecord,
     StaleAttemptError,
+    StoreError,
     ThresholdRecord,
 )
 
 SCHEMA_VERSION = 2
 STORE_FILENAME = "store.sqlite"
+#: Files SQLite keeps beside the store.
+STORE_COMPANIONS = ("-wal", "-shm", "-journal")
+#: The first 16 bytes of every SQLite database file.
+#: Keys of the resolved protocol that must not change for a study to grow (new seeds, grid
+#: values or entries): they shape the existing runs' recorded results without being (all) in
+#: their ids. Keys the stored protocol lacks (an older es_bench wrote it) are not compared.
+GROWTH_FIXED_KEYS = ("env", "threshold", "resolved_thresholds")
+#: Keys of the resolved protocol that growing a study may change (or that shape no result).
+_GROWTH_FREE_KEYS = ("seeds", "executor", "description", "resolved_defaults", "grid", "save_models")
+_BUSY_MS = 60000
+_FIX_WRITER = "rerun with --fresh to start over (this discards it) or pick another --out"
+_FIX_READER = "give the --out directory of an `es-bench run`"
+_FIX_DAMAGED = (
+    "restore the run directory from a copy made with `es-bench backup`, or rerun `es-bench run` "
+    "with --fresh to start over"
+)
 
 #: Columns each schema version added, as ``(table, column, SQL type)``; a store of an older
 #: version gets them (``ALTER TABLE ... ADD COLUMN``, NULL in existing rows) when it is first
@@ -148,16 +169,152 @@ CREATE TABLE IF NOT EXISTS thresholds (
 def remove_store(path: str | Path) -> None:
     """Delete a run directory's store (``--fresh``), with its WAL and shared-memory files."""
     p = store_path(path)
-    for suffix in ("", "-wal", "-shm", "-journal"):
+    for suffix in ("", *STORE_COMPANIONS):
         Path(str(p) + suffix).unlink(missing_ok=True)
 
 
 def store_path(path: str | Path) -> Path:
-    """Return the SQLite file of a run directory (or ``path`` itself if it is the file)."""
+    """Return the SQLite file of a run directory (or ``path`` itself if it is the file).
+
+    An existing directory is a run directory whatever its name (``--out results.db`` too); an
+    existing file, or a missing path ending in ``.sqlite`` or ``.db``, is the store itself.
+    """
     p = Path(path)
-    if p.suffix in {".sqlite", ".db"}:
+    if p.is_dir():
+        return p / STORE_FILENAME
+    if p.is_file() or p.suffix in {".sqlite", ".db"}:
         return p
     return p / STORE_FILENAME
+
+
+def describe_sqlite_error(exc: sqlite3.Error, path: str | Path) -> str | None:
+    """A one-line message for an SQLite error caused by the machine or the file, else None.
+
+    Args:
+        exc: The error SQLite raised.
+        path: The store it was raised on.
+
+    Returns:
+        What happened and what to do (free disk space, fix permissions, restore a backup), or
+        None for an error that is a bug in es_bench (e.g. a constraint violation).
+    """
+    text = str(exc).lower()
+    where = Path(path)
+    if "database or disk is full" in text:
+        return (
+            f"{where}: the disk is full (SQLite: database or disk is full); free some space, then "
+            "rerun the same command: finished runs are kept"
+        )
+    if "disk i/o error" in text:
+        return (
+            f"{where}: disk I/O error (SQLite); check the disk (full, removed or failing), then rerun "
+            "the same command: finished runs are kept"
+        )
+    if "database is locked" in text or "database table is locked" in text:
+        return (
+            f"{where}: another process kept the results store locked for {_BUSY_MS // 1000} s; wait "
+            "for it to finish, then rerun the same command"
+        )
+    if "readonly" in text or "read-only" in text:
+        return (
+            f"{where}: the results store is read-only; make the run directory writable or pick "
+            "another --out"
+        )
+    if "unable to open database file" in text:
+        return (
+            f"{where}: SQLite cannot open the results store or create its -wal/-shm files beside it; "
+            "check the directory's permissions"
+        )
+    if "file is not a database" in text:
+        return f"{where}: not an SQLite database, so not an es_bench results store; {_FIX_READER}"
+    if "malformed" in text or "corrupt" in text:
+        return f"{where}: the results store is damaged (SQLite: {exc}); {_FIX_DAMAGED}"
+    return None
+
+
+def is_es_bench_store(path: str | Path) -> bool:
+    """Whether ``path`` (a run directory or a file) holds a readable es_bench results store.
+
+    Nothing is written: the file is opened read-only. A foreign file is not one.
+
+    Raises:
+        DamagedStoreError: If it is a damaged SQLite file (whose it is cannot be told).
+    """
+    try:
+        Store(path, readonly=True).close()
+    except DamagedStoreError:
+        raise
+    except StoreError:
+        return False
+    return True
+
+
+def _check_file(path: Path, fix: str) -> None:
+    """Refuse a store path that is a directory or a file that is not SQLite (empty is fine).
+
+    Raises:
+        StoreError: With ``fix`` as the way out.
+    """
+    if path.is_dir():
+        raise StoreError(f"{path}: is a directory, not an es_bench results store; {fix}")
+    # Read through SQLite, never with open(): closing a plain file descriptor of a database
+    # drops every POSIX lock this process holds on it (SQLite's "How To Corrupt", 2.2), so a
+    # second Store in a process that holds one would let other processes delete its WAL.
+    # ``immutable=1`` takes no locks and opens no -wal/-shm; the header page is all it reads.
+    try:
+        conn = sqlite3.connect(_readonly_uri(path, True), uri=True)
+        try:
+            conn.execute("PRAGMA schema_version").fetchone()
+        finally:
+            conn.close()
+    except sqlite3.DatabaseError as exc:
+        if "not a database" in str(exc):
+            raise StoreError(
+                f"{path}: not an SQLite database, so not an es_bench results store; {fix}"
+            ) from None
+        raise StoreError(f"{path}: cannot read the results store ({exc}); {fix}") from None
+
+
+def _readonly_uri(path: Path, immutable: bool) -> str:
+    """The ``file:`` URI that opens ``path`` read-only (``immutable``: no -wal/-shm at all)."""
+    return path.absolute().as_uri() + ("?mode=ro&immutable=1" if immutable else "?mode=ro")
+
+
+def _connect_readonly(path: Path) -> sqlite3.Connection:
+    """Open a store read-only: it is never switched to WAL, migrated or given new files.
+
+    Without a WAL file beside it (a store closed cleanly: no writer is connected), it is opened
+    ``immutable``, so SQLite creates no -wal/-shm files, even in a writable directory. With a
+    WAL (a live study, or a crash), ``mode=ro`` reads it; a read-only directory where SQLite
+    cannot create the -shm file it needs then gets a one-line error, not a silent partial view.
+
+    Raises:
+        StoreError: If the store cannot be read this way.
+    """
+    has_wal = wal_path(path).exists()
+    conn = sqlite3.connect(_readonly_uri(path, not has_wal), uri=True, timeout=_BUSY_MS / 1000)
+    try:
+        conn.execute("SELECT count(*) FROM sqlite_master").fetchone()
+    except sqlite3.OperationalError:
+        conn.close()
+        if has_wal and wal_size(path) > 0:
+            raise StoreError(
+                f"{path}: its write-ahead log ({wal_path(path).name}) holds results not yet in the "
+                "store, and SQLite cannot read it in this read-only directory; copy the run "
+                "directory somewhere writable and run the command there"
+            ) from None
+        conn = sqlite3.connect(_readonly_uri(path, True), uri=True)
+    except sqlite3.DatabaseError as exc:
+        conn.close()
+        raise _database_error(exc, path, _FIX_READER) from None
+    return conn
+
+
+def _database_error(exc: sqlite3.DatabaseError, path: Path, fix: str) -> StoreError:
+    """The StoreError for SQLite refusing a file (DamagedStoreError when it is malformed)."""
+    message = (describe_sqlite_error(exc, path) or f"{path}: {exc}").replace(_FIX_READER, fix)
+    damaged = "malformed" in str(exc).lower() or "corrupt" in str(exc).lower()
+    return DamagedStoreError(message) if damaged else StoreError(message)
 
 
 class Store:
@@ -165,47 +322,169 @@ class Store:
 
     Each process (and thread) should open its own ``Store``; SQLite serialises the writers.
 
+    An existing file is checked before anything is written to it: it must be SQLite and hold
+    es_bench's ``meta`` table, so a foreign file is never switched to WAL or given tables. When
+    it has a non-empty WAL beside it (a crash, or a study still running), the WAL is checked
+    (:func:`~es_bench.protocols.store.backup.wal_damage`) and so is the database
+    (``PRAGMA quick_check``): damage SQLite would silently roll back is reported instead.
+
     Args:
         path: The run directory or its ``store.sqlite`` file.
-        create: Create the database (and directory) if missing; otherwise a missing store
-            raises ConfigError.
+        create: Create the database (and directory) if missing, as ``es-bench run`` opens it;
+            otherwise a missing store raises StoreError.
+        readonly: Open it read-only (``es-bench report``, ``leaderboard``, ``backup``):
+            nothing on disk changes, not even in a writable directory.
+
+    Raises:
+        StoreError: If the store is missing, foreign, damaged or of a newer schema.
     """
 
-    def __init__(self, path: str | Path, *, create: bool = False) -> None:
+    def __init__(self, path: str | Path, *, create: bool = False, readonly: bool = False) -> None:
+        if create and readonly:
+            raise ValueError("Store: create and readonly exclude each other")
         self.path = store_path(path)
+        self.readonly = readonly
+        fix = _FIX_WRITER if create else _FIX_READER
+        is_new = self._check_exists(create, fix)
+        if not is_new and (create or readonly) and wal_size(self.path) > 0:
+            self._check_wal()
+        self._conn = self._connect(readonly)
+        try:
+            self.schema_version = self._open(is_new, create, fix)
+        except BaseException:
+            self._conn.close()
+            raise
+
+    def _check_exists(self, create: bool, fix: str) -> bool:
+        """Check the file (or that it may be created); True when the store is new (absent or empty).
+
+        Raises:
+            StoreError: If it is missing (and not to be created), a directory or not SQLite.
+        """
         if not self.path.exists():
             if not create:
-                raise ConfigError(
+                raise StoreError(
                     f"{self.path.parent}: no results store ({STORE_FILENAME}) in this directory; "
                     "give the --out directory of an `es-bench run`"
                 )
             self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._conn = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
-        self._conn.execute("PRAGMA busy_timeout = 60000")
-        self._conn.execute("PRAGMA journal_mode = WAL")
-        self._conn.execute("PRAGMA synchronous = FULL")
-        self._conn.execute("PRAGMA foreign_keys = ON")
-        self.schema_version = SCHEMA_VERSION  # the schema as read from the file, set below
-        if create:
-            with self._tx():
-                for statement in _SCHEMA.split(";"):
-                    if statement.strip():
-                        self._conn.execute(statement)
-                self._conn.execute(
-                    "INSERT OR IGNORE INTO meta(key, value) VALUES ('schema_version', ?)",
-                    (str(SCHEMA_VERSION),),
-                )
-        version = self._meta("schema_version")
-        if version is None:
-            raise ConfigError(f"{self.path}: not an es_bench results store (no schema_version)")
+            return True
+        _check_file(self.path, fix)
+        return self.path.stat().st_size == 0 and create
+
+    def _check_wal(self) -> None:
+        """Refuse a store whose WAL SQLite would silently drop (see :mod:`.backup`).
+
+        Raises:
+            StoreError: Naming the damage and the way out.
+        """
+        reason = wal_damage(self.path)
+        if reason is not None:
+            wal = wal_path(self.path)
+            raise DamagedStoreError(
+                f"{wal}: the write-ahead log is damaged ({reason}), so SQLite would silently drop the "
+                f"finished runs it holds; keep a copy of the run directory, then move {wal.name} "
+                "aside to go on without them, or restore a copy made with `es-bench backup`"
+            )
+
+    def _connect(self, readonly: bool) -> sqlite3.Connection:
+        """A connection: read-only as :func:`_connect_readonly` says, or read-write."""
+        if readonly:
+            return _connect_readonly(self.path)
+        try:
+            return sqlite3.connect(self.path, timeout=_BUSY_MS / 1000, isolation_level=None)
+        except sqlite3.Error as exc:
+            raise StoreError(describe_sqlite_error(exc, self.path) or f"{self.path}: {exc}") from None
+
+    def _open(self, is_new: bool, create: bool, fix: str) -> int:
+        """Check what the file holds, then set it up; return the schema version read.
+
+        A read-write connection switches the store to WAL only once it is known to be an
+        es_bench store (or a new file).
+
+        Raises:
+            StoreError: If the file is not an es_bench store, is damaged or of a newer schema.
+        """
+        self.schema_version = SCHEMA_VERSION  # until read from the file, below
+        had_wal = not is_new and wal_size(self.path) > 0
+        version = None if is_new else self._stored_version(fix, blank_ok=create)
+        if not self.readonly:
+            self._set_pragmas()
+        if version is None:  # a new store, or a blank database a crash left before its tables
+            self._create_schema()
+            version = str(SCHEMA_VERSION)
         if not version.isdigit() or not 1 <= int(version) <= SCHEMA_VERSION:
-            raise ConfigError(
+            raise StoreError(
                 f"{self.path}: results store schema {version}, this es_bench reads 1 to "
                 f"{SCHEMA_VERSION}; rerun with --fresh or use the matching es_bench version"
             )
         self.schema_version = int(version)
+        if create or had_wal:
+            self._quick_check()
         if create:
             self._upgrade()
+        return self.schema_version
+
+    def _stored_version(self, fix: str, *, blank_ok: bool) -> str | None:
+        """``meta.schema_version`` of an existing file, read before anything is written.
+
+        Args:
+            fix: The way out named in an error.
+            blank_ok: Return None for a database without any table (``es-bench run`` then
+                creates the store in it) instead of refusing it.
+
+        Raises:
+            StoreError: If the file is not SQLite, is damaged or has no es_bench ``meta``.
+        """
+        try:
+            row = self._conn.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+        except sqlite3.OperationalError as exc:
+            if "no such table" not in str(exc):
+                raise StoreError(describe_sqlite_error(exc, self.path) or f"{self.path}: {exc}") from None
+            if blank_ok and self._conn.execute("SELECT count(*) FROM sqlite_master").fetchone()[0] == 0:
+                return None
+            row = None
+        except sqlite3.DatabaseError as exc:
+            raise _database_error(exc, self.path, fix) from None
+        if row is None:
+            raise StoreError(f"{self.path}: not an es_bench results store (no schema_version); {fix}")
+        return str(row[0])
+
+    def _set_pragmas(self) -> None:
+        """WAL, full sync, foreign keys: how every read-write connection works."""
+        try:
+            self._conn.execute(f"PRAGMA busy_timeout = {_BUSY_MS}")
+            self._conn.execute("PRAGMA journal_mode = WAL")
+            self._conn.execute("PRAGMA synchronous = FULL")
+            self._conn.execute("PRAGMA foreign_keys = ON")
+        except sqlite3.Error as exc:
+            raise StoreError(describe_sqlite_error(exc, self.path) or f"{self.path}: {exc}") from None
+
+    def _create_schema(self) -> None:
+        """Create the tables of a new store and record its schema version."""
+        with self._tx():
+            for statement in _SCHEMA.split(";"):
+                if statement.strip():
+                    self._conn.execute(statement)
+            self._conn.execute(
+                "INSERT OR IGNORE INTO meta(key, value) VALUES ('schema_version', ?)",
+                (str(SCHEMA_VERSION),),
+            )
+
+    def _quick_check(self) -> None:
+        """``PRAGMA quick_check`` of the database (with its WAL).
+
+        Raises:
+            StoreError: If SQLite finds the database damaged.
+        """
+        try:
+            verdict = self._conn.execute("PRAGMA quick_check(1)").fetchone()[0]
+        except sqlite3.DatabaseError as exc:
+            verdict = str(exc)
+        if verdict != "ok":
+            raise DamagedStoreError(
+                f"{self.path}: the results store is damaged (quick_check: {verdict}); {_FIX_DAMAGED}"
+            )
 
     def _upgrade(self) -> None:
         """Bring a store of an older schema to :data:`SCHEMA_VERSION` (added columns are NULL).
@@ -214,21 +493,14 @@ class Store:
         """
         if self.schema_version >= SCHEMA_VERSION:
             return
-        self._conn.execute("BEGIN IMMEDIATE")
-        try:
+        with self._raw_tx() as c:
             # read again inside the transaction: another writer may have upgraded it meanwhile
             current = int(self._meta("schema_version") or SCHEMA_VERSION)
             for version in range(current + 1, SCHEMA_VERSION + 1):
                 for table, column, kind in _ADDED_COLUMNS.get(version, ()):
                     if column not in self._columns(table):
-                        self._conn.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
-            self._conn.execute(
-                "UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),)
-            )
-        except BaseException:
-            self._conn.execute("ROLLBACK")
-            raise
-        self._conn.execute("COMMIT")
+                        c.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
+            c.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),))
         self.schema_version = SCHEMA_VERSION
 
     def _columns(self, table: str) -> set[str]:
@@ -252,21 +524,112 @@ class Store:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def checkpoint(self, *, truncate: bool = False) -> bool:
+        """Copy the committed pages of the WAL into ``store.sqlite`` itself.
+
+        Then ``store.sqlite`` on its own (copied, committed, or left by a ``kill -9``) holds
+        every transaction committed so far. ``PASSIVE`` (the default) waits for no one: pages a
+        reader still needs stay in the WAL until a later checkpoint. ``truncate`` waits up to
+        2 s for readers and writers, then empties the WAL file (for the end of a session).
+
+        Returns:
+            True if the whole WAL made it into the database file.
+        """
+        if self.readonly:
+            return False
+        mode = "TRUNCATE" if truncate else "PASSIVE"
+        try:
+            if truncate:
+                self._conn.execute("PRAGMA busy_timeout = 2000")
+            busy, log, done = self._conn.execute(f"PRAGMA wal_checkpoint({mode})").fetchone()
+        except sqlite3.OperationalError as exc:
+            raise self._machine_error(exc) from None
+        finally:
+            if truncate:
+                self._conn.execute(f"PRAGMA busy_timeout = {_BUSY_MS}")
+        return busy == 0 and log == done
+
+    def _checkpoint_soon(self, tries: int = 3) -> None:
+        """:meth:`checkpoint` (PASSIVE), retried briefly while a reader holds pages back."""
+        for _ in range(tries):
+            if self.checkpoint():
+                return
+            time.sleep(0.02)
+
+    def backup(self, dest: str | Path) -> Path:
+        """Write a consistent copy of the store to a new file with SQLite's backup API.
+
+        Args:
+            dest: The file to create (refused if it exists): one self-contained SQLite file,
+                readable as ``Store(dest)`` and by ``es-bench report DEST``.
+
+        Returns:
+            The path written.
+
+        Raises:
+            StoreError: If ``dest`` exists, its folder is missing, or the copy cannot be written.
+        """
+        dest = Path(dest)
+        if dest.exists() or dest.is_symlink():
+            raise StoreError(f"{dest}: already exists; give a new file name (a backup never overwrites)")
+        if not dest.parent.is_dir():
+            raise StoreError(
+                f"{dest.parent}: no such directory; create it or give another file for the backup"
+            )
+        try:
+            copy_database(self._conn, dest)
+        except (sqlite3.Error, OSError) as exc:
+            full = "full" in str(exc) or getattr(exc, "errno", None) == errno.ENOSPC
+            reason = "the disk is full" if full else getattr(exc, "strerror", None) or f"SQLite: {exc}"
+            raise StoreError(
+                f"{dest}: cannot write the backup ({reason}); pick a writable folder with free space"
+            ) from None
+        return dest
+
     @contextmanager
     def _tx(self) -> Iterator[sqlite3.Connection]:
         """A write transaction (BEGIN IMMEDIATE ... COMMIT, ROLLBACK on error).
 
         A store of an older schema is upgraded first (see :meth:`_upgrade`).
+
+        Raises:
+            StoreError: If the disk is full, the store is locked too long or read-only.
         """
+        if self.readonly:
+            raise StoreError(f"{self.path}: opened read-only, cannot be written")
         if self.schema_version < SCHEMA_VERSION:
             self._upgrade()
-        self._conn.execute("BEGIN IMMEDIATE")
+        with self._raw_tx() as c:
+            yield c
+
+    @contextmanager
+    def _raw_tx(self) -> Iterator[sqlite3.Connection]:
+        """BEGIN IMMEDIATE ... COMMIT; machine errors (full disk, ...) become StoreError."""
+        try:
+            self._conn.execute("BEGIN IMMEDIATE")
+        except sqlite3.OperationalError as exc:
+            raise self._machine_error(exc) from None
         try:
             yield self._conn
+            self._conn.execute("COMMIT")
+        except sqlite3.OperationalError as exc:
+            self._rollback()
+            raise self._machine_error(exc) from None
         except BaseException:
-            self._conn.execute("ROLLBACK")
+            self._rollback()
             raise
-        self._conn.execute("COMMIT")
+
+    def _rollback(self) -> None:
+        """ROLLBACK, if SQLite has not already rolled the transaction back (as on a full disk)."""
+        try:
+            self._conn.execute("ROLLBACK")
+        except sqlite3.Error:
+            pass
+
+    def _machine_error(self, exc: sqlite3.Error) -> Exception:
+        """The one-line StoreError for a machine-state SQLite error, else the error itself."""
+        message = describe_sqlite_error(exc, self.path)
+        return exc if message is None else StoreError(message)
 
     def _meta(self, key: str) -> str | None:
         try:
@@ -285,20 +648,36 @@ class Store:
         yaml_text: str,
         resolved: dict[str, Any],
         source_path: str,
-    ) -> None:
-        """Record the protocol of this run directory, or check it is the same one.
+        run_ids: Collection[str] | None = None,
+    ) -> bool:
+        """Record the protocol of this run directory, or check it is the same one or a grown one.
+
+        A protocol whose hash differs is accepted as the same study grown (new seeds, grid
+        values or entries) when ``run_ids`` holds every run id already in the store and the
+        keys of :data:`GROWTH_FIXED_KEYS` (env, threshold, resolved thresholds) are unchanged:
+        then no existing run's recorded results depend on what changed. The new protocol then
+        replaces the stored one.
+
+        Args:
+            name: The protocol's name.
+            protocol_hash: Hash of everything that shapes the results.
+            yaml_text: The protocol file's text.
+            resolved: The validated protocol (a plain dict, stored as JSON).
+            source_path: The protocol file's path.
+            run_ids: The new protocol's run ids (None: any change of hash is refused).
+
+        Returns:
+            True when the store held an earlier version of the protocol that this one grows.
 
         Raises:
-            ConfigError: If the directory holds results of a different protocol.
+            StoreError: If the directory holds results that this protocol would change, naming
+                what changed.
         """
         with self._tx() as c:
             stored = c.execute("SELECT value FROM meta WHERE key='protocol_hash'").fetchone()
-            if stored is not None and stored[0] != protocol_hash:
-                old = self._meta("protocol_path") or "another protocol"
-                raise ConfigError(
-                    f"{self.path.parent}: holds results of a different protocol ({old}, or this "
-                    "file before an edit); rerun with --fresh to discard them or pick another --out"
-                )
+            grows = stored is not None and stored[0] != protocol_hash
+            if grows:
+                self._check_growth(c, resolved, run_ids)
             rows = {
                 "protocol_name": name,
                 "protocol_hash": protocol_hash,
@@ -312,6 +691,40 @@ class Store:
                 "INSERT OR IGNORE INTO meta(key, value) VALUES ('created_at', ?)",
                 (repr(time.time()),),
             )
+        return grows
+
+    def _check_growth(
+        self, c: sqlite3.Connection, resolved: Mapping[str, Any], run_ids: Collection[str] | None
+    ) -> None:
+        """Accept a changed protocol only as a grown study (see :meth:`init_protocol`).
+
+        Raises:
+            StoreError: Naming what changed that the existing runs depend on.
+        """
+        old = json.loads(self._meta("protocol_resolved") or "{}")
+        new = json.loads(json.dumps(resolved, sort_keys=True))
+        fixed = _differences(
+            {k: old[k] for k in GROWTH_FIXED_KEYS if k in old},
+            {k: new.get(k) for k in GROWTH_FIXED_KEYS},
+            "",
+            missing_ok=True,
+        )
+        rows = c.execute("SELECT run_id, label FROM runs ORDER BY rowid").fetchall()
+        missing = [] if run_ids is None else [label for run_id, label in rows if run_id not in run_ids]
+        if run_ids is not None and not fixed and not missing:
+            return
+        if fixed:
+            what = "; ".join(fixed[:3])
+        elif missing:
+            others = _differences(old, new, "", ignore=_GROWTH_FREE_KEYS)
+            dropped = ", ".join(missing[:3]) + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")
+            what = "; ".join(others[:3]) or f"its runs {dropped} are not in this protocol"
+        else:
+            what = f"{self._meta('protocol_path') or 'another protocol'}, or this file before an edit"
+        raise StoreError(
+            f"{self.path.parent}: holds results of a different protocol ({what}); only new seeds, "
+            "grid values or entries extend a study: rerun with --fresh to discard them or pick another --out"
+        )
 
     def begin_session(self, command: str, provenance: dict[str, Any]) -> int:
         """Record the start of an ``es-bench run`` invocation and return its id."""
@@ -333,12 +746,18 @@ class Store:
     # ------------------------------------------------------------------ runs (write side)
 
     def register_runs(self, runs: Iterable[RunRecord]) -> None:
-        """Insert runs not yet in the store (existing rows, whatever their status, are kept)."""
+        """Insert runs not yet in the store; existing rows keep their status and results.
+
+        An existing run takes the ``label`` and ``grid_index`` given (neither is part of its
+        identity): when a grown study's grid lists its values in another order, every run of one
+        grid point keeps one index, old seeds and new alike.
+        """
         with self._tx() as c:
             c.executemany(
-                "INSERT OR IGNORE INTO runs(run_id, label, entry, algo, seed, grid_index, "
+                "INSERT INTO runs(run_id, label, entry, algo, seed, grid_index, "
                 "grid_point, pretrain_from, config, status, attempts) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'pending', 0)",
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'pending', 0) "
+                "ON CONFLICT(run_id) DO UPDATE SET label = excluded.label, grid_index = excluded.grid_index",
                 [
                     (
                         r.run_id,
@@ -421,6 +840,9 @@ class Store:
     ) -> None:
         """Record a run's final metrics and thresholds and mark it finished, atomically.
 
+        The WAL is then checkpointed (:meth:`checkpoint`), so that ``store.sqlite`` on its
+        own holds the finished run.
+
         Raises:
             StaleAttemptError: If ``attempt`` is not the run's current attempt.
         """
@@ -470,6 +892,7 @@ class Store:
                 "UPDATE runs SET status='finished', finished_at=? WHERE run_id=?",
                 (time.time(), run_id),
             )
+        self._checkpoint_soon()  # store.sqlite alone now holds the finished run
 
     def fail_run(self, run_id: str, attempt: int, error: str) -> None:
         """Mark the current attempt of a run as failed (it is retried by the next ``run``)."""
@@ -578,6 +1001,41 @@ class Store:
                 ThresholdRecord(r[0], r[1], r[2], bool(r[3]), r[4], r[5], r[6], r[7], r[8], r[9])
             )
         return out
+
+
+def _short_value(value: Any, limit: int = 40) -> str:
+    """Compact JSON of a value for a message (cut at ``limit`` characters)."""
+    text = json.dumps(value, sort_keys=True)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _differences(
+    old: Any, new: Any, path: str, ignore: Collection[str] = (), *, missing_ok: bool = False
+) -> list[str]:
+    """``"path: old -> new"`` for each leaf that differs between two JSON values.
+
+    Args:
+        old: The stored value.
+        new: The new value.
+        path: The dotted path of these values (``""`` at the top).
+        ignore: Keys skipped at any depth.
+        missing_ok: Skip keys the stored value does not have at all (a protocol stored by an
+            es_bench from before those keys existed).
+
+    Returns:
+        The differences, in key order.
+    """
+    if isinstance(old, dict) and isinstance(new, dict):
+        out: list[str] = []
+        for key in sorted(set(old) | set(new)):
+            if key in ignore or (missing_ok and key not in old):
+                continue
+            where = f"{path}.{key}" if path else key
+            out += _differences(old.get(key), new.get(key), where, ignore, missing_ok=missing_ok)
+        return out
+    if old == new:
+        return []
+    return [f"{path or 'protocol'}: {_short_value(old)} -> {_short_value(new)}"]
 
 
 _CURVE_SELECT = (

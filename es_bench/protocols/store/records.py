@@ -8,11 +8,23 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from es_bench.errors import EsBenchError
+from es_bench.errors import ConfigError, EsBenchError
 
 
 class StaleAttemptError(EsBenchError):
     """A writer tried to record into a run that a newer attempt has since claimed."""
+
+
+class StoreError(ConfigError):
+    """The results store cannot be used as asked: missing, foreign, damaged, or the disk is full.
+
+    Its message is one line that names the file and the way out (``--fresh``, another
+    ``--out``, free disk space, a backup).
+    """
+
+
+class DamagedStoreError(StoreError):
+    """The store is an SQLite file that is damaged: its WAL or its pages (``quick_check``)."""
 
 
 @dataclass(frozen=True)

@@ -21,12 +21,14 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from es_bench.protocols.study.checks import check_protocol
+from es_bench.protocols.study.checks import check_protocol, check_run_count
 from es_bench.protocols.study.schema import AlgorithmEntry, Protocol
 from es_bench.protocols.study.source import (
+    MAX_BYTES,
     LoadedProtocol,
     Loc,
     ProtocolError,
+    check_size,
     format_loc,
     nearest_line,
     parse_yaml,
@@ -35,14 +37,19 @@ from es_bench.protocols.study.source import (
 __all__ = ["LoadedProtocol", "ProtocolError", "format_loc", "load_protocol", "parse_yaml"]
 
 
-def load_protocol(path: str | Path, *, check: bool = True) -> LoadedProtocol:
+def load_protocol(path: str | Path, *, check: bool = True, build: bool = True) -> LoadedProtocol:
     """Read, parse and validate a protocol file.
 
     Args:
         path: The YAML file.
         check: Also run the checks that need the outside world (env registered, algorithms
-            and hyperparameters known, pretrain sources valid; see
-            :mod:`es_bench.protocols.study.checks`).
+            and hyperparameters known, pretrain sources valid, every entry's model built on
+            its env; see :mod:`es_bench.protocols.study.checks`). The bounds are checked
+            either way: the file's size, its YAML (:mod:`.source`) and the run count
+            (:data:`~es_bench.protocols.study.schema.MAX_RUNS`).
+        build: With ``check``, also build each entry's model on its env
+            (:func:`~es_bench.protocols.study.checks.check_models`: a few seconds, most of them
+            importing torch's compiler, which every run imports anyway).
 
     Returns:
         The validated protocol.
@@ -62,10 +69,7 @@ def load_protocol(path: str | Path, *, check: bool = True) -> LoadedProtocol:
             hint += f"; did you mean {close[0]}?"
         what = "is a directory, not a file" if p.is_dir() else "no such file"
         raise ProtocolError(shown, (), f"{what}; {hint}")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ProtocolError(shown, (), f"cannot read the file ({exc}); check its permissions") from None
+    text = _read_text(p, shown)
     data, lines = parse_yaml(text, shown)
     if not isinstance(data, dict):
         got = "an empty file" if data is None else f"a {type(data).__name__}"
@@ -80,9 +84,27 @@ def load_protocol(path: str | Path, *, check: bool = True) -> LoadedProtocol:
     except ValidationError as exc:
         raise _first_error(exc, shown, lines, data) from None
     loaded = LoadedProtocol(protocol, shown, text, lines)
+    check_run_count(loaded)
     if check:
-        check_protocol(loaded)
+        check_protocol(loaded, build=build)
     return loaded
+
+
+def _read_text(p: Path, shown: str) -> str:
+    """The file's text, refused unread when it is over MAX_BYTES (and never more read than that)."""
+    try:
+        check_size(p.stat().st_size, shown)
+        with p.open("rb") as f:
+            raw = f.read(MAX_BYTES + 1)
+    except OSError as exc:
+        raise ProtocolError(shown, (), f"cannot read the file ({exc}); check its permissions") from None
+    check_size(len(raw), shown)
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ProtocolError(
+            shown, (), f"the file is not UTF-8 text ({exc.reason} at byte {exc.start}); save it as UTF-8"
+        ) from None
 
 
 # ---------------------------------------------------------------------------------- errors
@@ -126,24 +148,29 @@ def _describe(err: dict[str, Any], loc: Loc) -> str:
     ctx = err.get("ctx") or {}
     if kind == "extra_forbidden":
         key = str(loc[-1])
+        shown = _short(key)
         model = _model_at(Protocol, loc[:-1])
         allowed = _field_names(model) if model is not None else []
         if key in _HINTS:
-            return f"unknown key {key!r}; {_HINTS[key]}"
+            return f"unknown key {shown}; {_HINTS[key]}"
         close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
         if close:
-            return f"unknown key {key!r}; did you mean {close[0]!r}?"
+            return f"unknown key {shown}; did you mean {close[0]!r}?"
         if model is AlgorithmEntry:
             return (
-                f"unknown key {key!r}; hyperparameters go under `hyperparams:` "
+                f"unknown key {shown}; hyperparameters go under `hyperparams:` "
                 f"(entry keys: {', '.join(allowed)})"
             )
-        return f"unknown key {key!r}; allowed keys here: {', '.join(allowed)}"
+        return f"unknown key {shown}; allowed keys here: {', '.join(allowed)}"
     if kind == "missing":
         return f"required key {str(loc[-1])!r} is missing; add it (see docs/protocols.md)"
     if kind == "value_error":
         msg = str(ctx.get("error", err["msg"]))
         return msg.removeprefix("Value error, ")
+    if kind == "invalid_key":
+        return f"key {got} is not a name; write keys as names (e.g. `seeds:`), quoted if need be"
+    if kind == "finite_number":
+        return f"expected a finite number, got {got}; .inf and .nan never end a run or compare: give a number"
     for prefix, name in _TYPE_NAMES.items():
         if kind.startswith(prefix + "_") or kind == f"{prefix}_type":
             return f"expected {name}, got {got}"

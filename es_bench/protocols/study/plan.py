@@ -14,7 +14,7 @@ import hashlib
 import itertools
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from typing import Any
 
 from es_bench.errors import ConfigError, EsBenchError
@@ -102,18 +102,59 @@ class RunSpec:
 
     def config(self) -> dict[str, Any]:
         """The resolved configuration that identifies the run (hashed into ``run_id``)."""
-        d = asdict(self)
-        for k in _NOT_IDENTITY:
-            d.pop(k)
+        d = {f.name: plain_copy(getattr(self, f.name)) for f in fields(self) if f.name not in _NOT_IDENTITY}
         if d["pretrain"] is not None and d["pretrain"]["prefill_epsilon"] is None:
             d["pretrain"].pop("prefill_epsilon")  # unset: the ids of protocols written before it stay
         return d
 
 
+_SCALARS = (str, int, float, bool, type(None))
+
+
+def plain_copy(value: Any) -> Any:
+    """A deep copy of YAML-like data, dataclasses turned into dicts: what ``dataclasses.asdict`` makes.
+
+    Several times quicker than ``copy.deepcopy``/``asdict`` on the dicts, lists and scalars a
+    protocol holds (a 10,000-run expansion copies every run's configuration).
+    """
+    if type(value) in _SCALARS:
+        return value
+    if isinstance(value, dict):
+        return {plain_copy(k): plain_copy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [plain_copy(v) for v in value]
+    if isinstance(value, tuple):
+        return tuple(plain_copy(v) for v in value)
+    if is_dataclass(value) and not isinstance(value, type):
+        return {f.name: plain_copy(getattr(value, f.name)) for f in fields(value)}
+    return copy.deepcopy(value)
+
+
+def _canonical_json(data: Any) -> str:
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), default=repr)
+
+
 def stable_hash(data: Any, length: int = ID_LENGTH) -> str:
     """Short sha256 of the canonical JSON of ``data``."""
-    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=repr)
-    return hashlib.sha256(text.encode()).hexdigest()[:length]
+    return hashlib.sha256(_canonical_json(data).encode()).hexdigest()[:length]
+
+
+def seed_hashes(config: dict[str, Any], seeds: list[int], length: int = ID_LENGTH) -> list[str]:
+    """``stable_hash({**config, "seed": s})`` for each seed, the JSON written once for all of them.
+
+    The JSON of a seed's configuration is that of the others with another integer at ``"seed"``,
+    so it is written once with a marker there and the marker replaced per seed (a configuration
+    that holds the marker text elsewhere is hashed one by one).
+    """
+    text = _canonical_json({**config, "seed": _SEED_MARK})
+    quoted = json.dumps(_SEED_MARK)
+    if text.count(quoted) != 1:
+        return [stable_hash({**config, "seed": seed}, length) for seed in seeds]
+    head, tail = text.split(quoted)
+    return [hashlib.sha256(f"{head}{int(seed)}{tail}".encode()).hexdigest()[:length] for seed in seeds]
+
+
+_SEED_MARK = "\x00es_bench seed\x00"
 
 
 def grid_path(key: str) -> tuple[str, ...]:
@@ -125,17 +166,59 @@ def grid_path(key: str) -> tuple[str, ...]:
 
 
 def apply_grid_point(entry: dict[str, Any], point: dict[str, Any]) -> dict[str, Any]:
-    """Return a copy of an entry (as a dict) with grid values set at their paths."""
-    out = copy.deepcopy(entry)
+    """Return an entry (as a dict) with grid values set at their paths, and without its grid.
+
+    The mappings along each path are copied and the rest is shared with ``entry``, which is
+    never changed: a grid point costs the length of its paths, not the size of its entry.
+
+    Raises:
+        ConfigError: If a path runs through a value that is not a mapping (``policy.x``).
+    """
+    out = {key: value for key, value in entry.items() if key != "grid"}
     for key, value in point.items():
         path = grid_path(key)
         node = out
         for part in path[:-1]:
-            if node.get(part) is None:
-                node[part] = {}
-            node = node[part]
+            child = node.get(part)
+            if child is not None and not isinstance(child, dict):
+                raise ConfigError(
+                    f"grid key {key!r} goes through {part!r}, which holds {child!r}, not a mapping; "
+                    f"name one value (e.g. {part} itself, or hyperparams.<name>)"
+                )
+            node[part] = child = {} if child is None else dict(child)
+            node = child
         node[path[-1]] = value
-    out.pop("grid", None)
+    return out
+
+
+def count_runs(protocol: Protocol) -> dict[str, int]:
+    """Runs per entry (grid points x seeds), from the lengths alone: no run or grid point is built.
+
+    A protocol over :data:`~es_bench.protocols.study.schema.MAX_RUNS` in all is refused when it
+    is loaded (:func:`es_bench.protocols.study.checks.check_run_count`).
+    """
+    n_seeds = len(protocol.seeds)
+    return {
+        name: math.prod(len(values) for values in entry.grid.values()) * n_seeds
+        for name, entry in protocol.algorithms.items()
+    }
+
+
+def count_values(data: Any) -> int:
+    """The number of values (scalars, lists, mappings) in YAML-like data."""
+    if isinstance(data, dict):
+        return 1 + sum(count_values(v) for v in data.values())
+    if isinstance(data, list | tuple):
+        return 1 + sum(count_values(v) for v in data)
+    return 1
+
+
+def count_point_values(protocol: Protocol) -> dict[str, int]:
+    """Per entry, the values its grid points' configurations hold: grid points x the entry's values."""
+    out = {}
+    for name, entry in protocol.algorithms.items():
+        points = math.prod(len(values) for values in entry.grid.values())
+        out[name] = points * count_values(entry.model_dump(by_alias=True, exclude={"grid"}))
     return out
 
 
@@ -235,66 +318,99 @@ def expand(protocol: Protocol, thresholds: tuple[tuple[float, float], ...] = ())
         base = entry.model_dump(by_alias=True)
         for gi, point in enumerate(grid_points(entry)):
             resolved = AlgorithmEntry.model_validate(apply_grid_point(base, point))
-            budget = resolved.budget or protocol.budget
-            pretrain = None
-            if resolved.pretrain is not None:
-                src = protocol.algorithms[resolved.pretrain.source]
-                pretrain = PretrainSpec(
-                    source=resolved.pretrain.source,
-                    algo=canonical_name(src.algo),
-                    policy=src.policy,
-                    hyperparams={**src.hyperparams, **resolved.pretrain.hyperparams},
-                    policy_kwargs=dict(src.policy_kwargs),
-                    env_kwargs={**protocol.env.kwargs, **src.env_kwargs},
-                    timesteps=resolved.pretrain.timesteps,
-                    seconds=resolved.pretrain.seconds,
-                    transfer=dict(resolved.pretrain.transfer),
-                    fine_tune_defaults=resolved.pretrain.fine_tune_defaults,
-                    prefill_steps=resolved.pretrain.prefill_steps,
-                    prefill_epsilon=resolved.pretrain.prefill_epsilon,
-                    counts_toward_budget=resolved.pretrain.counts_toward_budget,
-                )
-            for seed in protocol.seeds:
-                spec = RunSpec(
-                    run_id="",
-                    label=_label(resolved.label or name, point, seed),
-                    entry=name,
-                    seed=seed,
-                    grid_index=gi,
-                    grid_point=point,
-                    env_id=protocol.env.id,
-                    env_kwargs={**protocol.env.kwargs, **resolved.env_kwargs},
-                    eval_env_kwargs={**protocol.env.kwargs, **protocol.env.eval_kwargs},
-                    algo=canonical_name(resolved.algo),
-                    policy=resolved.policy,
-                    hyperparams=dict(resolved.hyperparams),
-                    policy_kwargs=dict(resolved.policy_kwargs),
-                    n_envs=resolved.n_envs,
-                    vec_normalize=None
-                    if resolved.vec_normalize is None
-                    else resolved.vec_normalize.model_dump(),
-                    pretrain=pretrain,
-                    budget_timesteps=budget.timesteps,
-                    budget_seconds=budget.seconds,
-                    eval=protocol.eval.config(),
-                    thresholds=thresholds,
-                    save_models=protocol.save_models,
-                    trivial_return=trivial,
-                )
-                runs.append(_with_id(spec))
+            template = _point_spec(protocol, name, gi, point, resolved, thresholds, trivial)
+            # the configurations of a point's runs differ in the seed alone: made once, hashed per seed
+            ids = seed_hashes(template.config(), protocol.seeds)
+            label = resolved.label or name
+            runs.extend(
+                _seeded(template, seed, _label(label, point, seed), run_id)
+                for seed, run_id in zip(protocol.seeds, ids, strict=True)
+            )
     return runs
 
 
-def _with_id(spec: RunSpec) -> RunSpec:
-    from dataclasses import replace
+def _seeded(template: RunSpec, seed: int, label: str, run_id: str) -> RunSpec:
+    """One seed's run of a grid point, with mappings of its own (as each run always had)."""
+    return replace(
+        template,
+        run_id=run_id,
+        seed=seed,
+        label=label,
+        env_kwargs=dict(template.env_kwargs),
+        eval_env_kwargs=dict(template.eval_env_kwargs),
+        hyperparams=dict(template.hyperparams),
+        policy_kwargs=dict(template.policy_kwargs),
+        vec_normalize=None if template.vec_normalize is None else dict(template.vec_normalize),
+        eval=dict(template.eval),
+    )
 
-    return replace(spec, run_id=stable_hash(spec.config()))
+
+def _pretrain_spec(protocol: Protocol, resolved: AlgorithmEntry) -> PretrainSpec | None:
+    """The ES phase of a pretrained grid point, resolved from its source entry (None without one)."""
+    pre = resolved.pretrain
+    if pre is None:
+        return None
+    src = protocol.algorithms[pre.source]
+    return PretrainSpec(
+        source=pre.source,
+        algo=canonical_name(src.algo),
+        policy=src.policy,
+        hyperparams={**src.hyperparams, **pre.hyperparams},
+        policy_kwargs=dict(src.policy_kwargs),
+        env_kwargs={**protocol.env.kwargs, **src.env_kwargs},
+        timesteps=pre.timesteps,
+        seconds=pre.seconds,
+        transfer=dict(pre.transfer),
+        fine_tune_defaults=pre.fine_tune_defaults,
+        prefill_steps=pre.prefill_steps,
+        prefill_epsilon=pre.prefill_epsilon,
+        counts_toward_budget=pre.counts_toward_budget,
+    )
+
+
+def _point_spec(
+    protocol: Protocol,
+    name: str,
+    grid_index: int,
+    point: dict[str, Any],
+    resolved: AlgorithmEntry,
+    thresholds: tuple[tuple[float, float], ...],
+    trivial: float | None,
+) -> RunSpec:
+    """The run of one grid point without its seed, label and id (set per seed by :func:`expand`)."""
+    budget = resolved.budget or protocol.budget
+    return RunSpec(
+        run_id="",
+        label="",
+        entry=name,
+        seed=-1,
+        grid_index=grid_index,
+        grid_point=point,
+        env_id=protocol.env.id,
+        env_kwargs={**protocol.env.kwargs, **resolved.env_kwargs},
+        eval_env_kwargs={**protocol.env.kwargs, **protocol.env.eval_kwargs},
+        algo=canonical_name(resolved.algo),
+        policy=resolved.policy,
+        hyperparams=dict(resolved.hyperparams),
+        policy_kwargs=dict(resolved.policy_kwargs),
+        n_envs=resolved.n_envs,
+        vec_normalize=None if resolved.vec_normalize is None else resolved.vec_normalize.model_dump(),
+        pretrain=_pretrain_spec(protocol, resolved),
+        budget_timesteps=budget.timesteps,
+        budget_seconds=budget.seconds,
+        eval=protocol.eval.config(),
+        thresholds=thresholds,
+        save_models=protocol.save_models,
+        trivial_return=trivial,
+    )
 
 
 def execution_order(runs: list[RunSpec]) -> list[RunSpec]:
     """Seed-major order, so a partial study already compares every entry on the first seeds."""
-    seeds = sorted({r.seed for r in runs}, key=[r.seed for r in runs].index)
-    return sorted(runs, key=lambda r: seeds.index(r.seed))
+    rank: dict[int, int] = {}  # seed -> its place among the seeds, by first appearance
+    for r in runs:
+        rank.setdefault(r.seed, len(rank))
+    return sorted(runs, key=lambda r: rank[r.seed])
 
 
 def protocol_hash(protocol: Protocol, thresholds: tuple[tuple[float, float], ...]) -> str:

@@ -23,6 +23,25 @@ GEOMETRIC_RATIO = 1.25
 GEOMETRIC_KEYS = ("first_steps", "ratio", "max_gap_steps")
 """The keys of the geometric evaluation schedule (left out of run configs when unset)."""
 
+MAX_RUNS = 10_000
+"""The most runs one protocol may expand to (entries x grid points x seeds), counted before any
+run is built; a larger study is several protocols (or a smaller grid)."""
+
+MAX_RUN_VALUES = 2_000_000
+"""The most values the grid points' configurations may hold together (each grid point of an entry
+copies and hashes the whole entry): bounds a long grid over a large entry."""
+
+SEED_LIMIT = 2**32
+"""Seeds are integers in ``[0, SEED_LIMIT)``: NumPy's ``np.random.seed`` (which SB3's
+``set_random_seed`` calls) takes no more, and the store keeps them as SQLite integers."""
+
+MAX_STEPS = 2**62
+"""The largest env-step count a protocol may give (steps are stored as signed 64-bit integers)."""
+
+MAX_VECTOR_ENVS = 1024
+"""The most sub-envs one vector env may hold (``n_envs``, ``eval.episodes``): each is a live env in
+the run's process."""
+
 
 class _Model(BaseModel):
     """Base of every protocol model: unknown keys are errors."""
@@ -41,8 +60,8 @@ class EnvSpec(_Model):
 class Budget(_Model):
     """How long a run trains: env steps and/or training wall-clock seconds (first hit stops)."""
 
-    timesteps: int | None = Field(default=None, gt=0)
-    seconds: float | None = Field(default=None, gt=0)
+    timesteps: int | None = Field(default=None, gt=0, le=MAX_STEPS)
+    seconds: float | None = Field(default=None, gt=0, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _one_of(self) -> Budget:
@@ -64,14 +83,14 @@ class EvalSchedule(_Model):
     generation, which no schedule can split).
     """
 
-    every_steps: int | None = Field(default=None, gt=0)
-    every_seconds: float | None = Field(default=None, gt=0)
-    first_steps: int | None = Field(default=None, gt=0)
+    every_steps: int | None = Field(default=None, gt=0, le=MAX_STEPS)
+    every_seconds: float | None = Field(default=None, gt=0, allow_inf_nan=False)
+    first_steps: int | None = Field(default=None, gt=0, le=MAX_STEPS)
     ratio: float | None = None
-    max_gap_steps: int | None = Field(default=None, gt=0)
-    episodes: int = Field(default=10, gt=0)
+    max_gap_steps: int | None = Field(default=None, gt=0, le=MAX_STEPS)
+    episodes: int = Field(default=10, gt=0, le=MAX_VECTOR_ENVS)
     deterministic: bool = True
-    max_episode_steps: int | None = Field(default=None, gt=0)
+    max_episode_steps: int | None = Field(default=None, gt=0, le=MAX_STEPS)
     at_start: bool = True
 
     @field_validator("ratio")
@@ -122,9 +141,9 @@ class Reference(_Model):
     flap); the tables mark thresholds at or below it.
     """
 
-    random: float
-    optimal: float
-    trivial: float | None = None
+    random: float = Field(allow_inf_nan=False)
+    optimal: float = Field(allow_inf_nan=False)
+    trivial: float | None = Field(default=None, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _ordered(self) -> Reference:
@@ -185,12 +204,12 @@ class Pretrain(_Model):
     """
 
     source: str = Field(alias="from", min_length=1)
-    timesteps: int | None = Field(default=None, gt=0)
-    seconds: float | None = Field(default=None, gt=0)
+    timesteps: int | None = Field(default=None, gt=0, le=MAX_STEPS)
+    seconds: float | None = Field(default=None, gt=0, allow_inf_nan=False)
     hyperparams: dict[str, Any] = Field(default_factory=dict)
     transfer: dict[str, Any] = Field(default_factory=dict)
     fine_tune_defaults: bool = True
-    prefill_steps: int = Field(default=0, ge=0)
+    prefill_steps: int = Field(default=0, ge=0, le=MAX_STEPS)
     prefill_epsilon: float | None = Field(default=None, ge=0, le=1)
     counts_toward_budget: bool = True
 
@@ -218,7 +237,7 @@ class AlgorithmEntry(_Model):
     policy: str = "MlpPolicy"
     hyperparams: dict[str, Any] = Field(default_factory=dict)
     policy_kwargs: dict[str, Any] = Field(default_factory=dict)
-    n_envs: int = Field(default=1, gt=0)
+    n_envs: int = Field(default=1, gt=0, le=MAX_VECTOR_ENVS)
     env_kwargs: dict[str, Any] = Field(default_factory=dict)
     vec_normalize: VecNormalizeSpec | None = None
     pretrain: Pretrain | None = None
@@ -253,7 +272,7 @@ class Protocol(_Model):
     description: str = ""
     env: EnvSpec
     algorithms: dict[str, AlgorithmEntry] = Field(min_length=1)
-    seeds: list[int] = Field(min_length=1)
+    seeds: list[int] = Field(min_length=1)  # plain integers in [0, SEED_LIMIT): see _check_seed
     budget: Budget
     eval: EvalSchedule
     threshold: Threshold = Field(default_factory=Threshold)
@@ -265,7 +284,7 @@ class Protocol(_Model):
     def _name(cls, v: str) -> str:
         if not _NAME.match(v):
             raise ValueError(
-                f"name {v!r} must start with a letter and hold only letters, digits, '_', '-', '.'"
+                f"name {_short(v)} must start with a letter and hold only letters, digits, '_', '-', '.'"
             )
         return v
 
@@ -275,16 +294,25 @@ class Protocol(_Model):
         if isinstance(v, int) and not isinstance(v, bool):
             if v <= 0:
                 raise ValueError(f"a seed count must be >= 1, got {v}; or give a list of seeds")
+            if v > MAX_RUNS:
+                raise ValueError(
+                    f"a seed count of {v:,} is over the limit of {MAX_RUNS:,} runs a protocol may "
+                    "hold; give fewer seeds or split the study into several protocols"
+                )
             return list(range(v))
+        if isinstance(v, list):
+            for i, seed in enumerate(v):
+                _check_seed(i, seed)
         return v
 
     @field_validator("seeds")
     @classmethod
     def _distinct(cls, v: list[int]) -> list[int]:
-        if len(set(v)) != len(v):
-            raise ValueError(f"seeds must be distinct, got {v}")
-        if any(s < 0 for s in v):
-            raise ValueError(f"seeds must be >= 0, got {v}")
+        seen: set[int] = set()
+        for seed in v:
+            if seed in seen:
+                raise ValueError(f"seeds must be distinct, got {seed} twice; remove the repeat")
+            seen.add(seed)
         return v
 
     @field_validator("algorithms")
@@ -293,7 +321,27 @@ class Protocol(_Model):
         for key in v:
             if not _NAME.match(key):
                 raise ValueError(
-                    f"entry name {key!r} must start with a letter and hold only letters, "
+                    f"entry name {_short(key)} must start with a letter and hold only letters, "
                     "digits, '_', '-', '.'"
                 )
         return v
+
+
+def _check_seed(index: int, seed: Any) -> None:
+    """One seed of a list: a plain integer (not a string, not true/false) in [0, SEED_LIMIT)."""
+    if type(seed) is not int:
+        raise ValueError(
+            f"seeds[{index}] is {_short(seed)}, not an integer; write seeds as plain integers "
+            "(no quotes, not true/false), e.g. seeds: [0, 1, 2] or seeds: 3"
+        )
+    if not 0 <= seed < SEED_LIMIT:
+        raise ValueError(
+            f"seeds[{index}] is {seed}, outside the seed range 0 to {SEED_LIMIT - 1} (NumPy's, "
+            "which SB3 seeds with); pick a smaller seed"
+        )
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."

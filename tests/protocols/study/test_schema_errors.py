@@ -307,3 +307,129 @@ def test_prefill_epsilon_needs_prefill_steps(tmp_path):
     bad = ES_BASE.replace(base, "pretrain: {from: es, timesteps: 1000, prefill_steps: 8, prefill_epsilon: 2}")
     with pytest.raises(ProtocolError, match="prefill_epsilon"):
         load_protocol(write(tmp_path, bad))
+
+
+# Bounds and values a run would fail on (issue 15): each one line, at the field's line.
+BOUNDED_BAD = [
+    (
+        "seeds-as-strings",
+        _sub("seeds: [0, 1]", 'seeds: ["0", "1"]'),
+        ":3: seeds: seeds[0] is '0', not an integer; write seeds as plain integers (no quotes, not "
+        "true/false), e.g. seeds: [0, 1, 2] or seeds: 3",
+    ),
+    (
+        "seeds-as-booleans",
+        _sub("seeds: [0, 1]", "seeds: [true, false]"),
+        ":3: seeds: seeds[0] is True, not an integer",
+    ),
+    (
+        "seed-over-numpy-range",
+        _sub("seeds: [0, 1]", f"seeds: [{2**63}]"),
+        ":3: seeds: seeds[0] is 9223372036854775808, outside the seed range 0 to 4294967295 (NumPy's, "
+        "which SB3 seeds with); pick a smaller seed",
+    ),
+    (
+        "seed-count-over-cap",
+        _sub("seeds: [0, 1]", "seeds: 1000000"),
+        ":3: seeds: a seed count of 1,000,000 is over the limit of 10,000 runs a protocol may hold; "
+        "give fewer seeds or split the study into several protocols",
+    ),
+    (
+        "runs-over-cap",
+        _sub(
+            "grid: {learning_rate: [3.0e-4, 1.0e-3]}",
+            f"grid: {{learning_rate: [{', '.join(f'{(i + 1) * 1e-6:.6f}' for i in range(6000))}]}}",
+        ),
+        ":17: algorithms.ppo.grid: the protocol expands to 12,002 runs (ppo 12,000, dqn 2: grid points x 2 "
+        "seeds per entry), over the limit of 10,000 runs (MAX_RUNS); shrink the grids or the seeds, or "
+        "split the study into several protocols",
+    ),
+    (
+        "budget-seconds-infinite",
+        _sub("budget: {timesteps: 600}", "budget: {seconds: .inf}"),
+        ":4: budget.seconds: expected a finite number, got inf; .inf and .nan never end a run or "
+        "compare: give a number",
+    ),
+    (
+        "reference-nan",
+        _sub("random: 20", "random: .nan"),
+        ":6: threshold.reference.random: expected a finite number, got nan",
+    ),
+    (
+        "eval-seconds-infinite",
+        _sub("every_steps: 300", "every_seconds: .inf"),
+        ":5: eval.every_seconds: expected a finite number, got inf",
+    ),
+    (
+        "env-kwargs-unknown",
+        _sub("env: {id: CartPole-v1}", "env: {id: CartPole-v1, kwargs: {gravity_x: 1}}"),
+        ":2: env.kwargs: CartPole-v1 cannot be made with these kwargs, so every run would fail: TypeError: "
+        "CartPoleVectorEnv.__init__() got an unexpected keyword argument 'gravity_x'; fix or remove the "
+        "kwargs (or install what the env needs)",
+    ),
+    (
+        "list-as-key",
+        BASE + "[a, b]: 1\n",
+        ":18: a list is used as a key; keys are plain names or numbers (write `key: value`, and a list "
+        "or mapping as the value)",
+    ),
+    (
+        "recursive-alias",
+        BASE + "x: &a [*a]\n",
+        ":18: alias *a is inside its own anchor &a, which makes an endless value; alias a finished value "
+        "or write the value out",
+    ),
+    (
+        "deep-nesting",
+        BASE + "x: " + "[" * 5000 + "]" * 5000 + "\n",
+        ":18: lists and mappings nest more than 100 levels deep here (aliases expanded); a protocol nests "
+        "a few levels: flatten the structure",
+    ),
+    (
+        "billion-laughs",
+        BASE + "".join(f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9) if i else 'lol'}]\n" for i in range(9)),
+        ":23: the document expands to more than 100,000 values (each use of an alias counts its whole "
+        "anchor), over the limit of a protocol; write the values out or alias smaller anchors",
+    ),
+]
+
+ES_BOUNDED_BAD = [
+    (
+        "sigma-negative",
+        _sub("sigma: 0.05", "sigma: -0.1", ES_BASE),
+        ":10: algorithms.es.hyperparams.sigma: ESAlgo cannot be built on CartPole-v1 with these settings, "
+        "so every run would fail: ConfigError: invalid sigma: got -0.1; use a finite number > 0; fix the "
+        "value",
+    ),
+    (
+        "population-size-zero",
+        _sub("population_size: 4", "population_size: 0", ES_BASE),
+        ":10: algorithms.es.hyperparams.population_size: ESAlgo cannot be built on CartPole-v1 with these "
+        "settings, so every run would fail: ConfigError: invalid population_size: got 0; use an integer >= 2",
+    ),
+    (
+        "population-size-text",
+        _sub("population_size: 4", "population_size: four", ES_BASE),
+        "ConfigError: invalid population_size: got 'four'; use an integer >= 2",
+    ),
+]
+
+
+@pytest.mark.parametrize(("case", "text", "expected"), BOUNDED_BAD, ids=[b[0] for b in BOUNDED_BAD])
+def test_bounded_and_run_failing_protocols(tmp_path, capsys, case, text, expected):
+    _check_line(tmp_path, capsys, text, expected)
+
+
+@pytest.mark.parametrize(("case", "text", "expected"), ES_BOUNDED_BAD, ids=[b[0] for b in ES_BOUNDED_BAD])
+def test_es_values_a_run_would_fail_on(tmp_path, capsys, case, text, expected):
+    _check_line(tmp_path, capsys, text, expected)
+
+
+def test_merge_keys_and_seed_counts_still_load(tmp_path):
+    text = _sub("hyperparams: {learning_starts: 100,", "hyperparams: &dqn {learning_starts: 100,")
+    text = _sub("seeds: [0, 1]", "seeds: 3", text)
+    text += "  dqn2:\n    algo: DQN\n    hyperparams: {<<: *dqn, gamma: 0.9}\n"
+    loaded = load_protocol(write(tmp_path, text))
+    assert loaded.protocol.seeds == [0, 1, 2]
+    merged = loaded.protocol.algorithms["dqn2"].hyperparams
+    assert merged == {"learning_starts": 100, "buffer_size": 1000, "gamma": 0.9}
