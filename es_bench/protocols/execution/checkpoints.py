@@ -48,6 +48,7 @@ from typing import Any, Protocol
 from es_bench.protocols.execution.clock import ClockReading, TrainingClock
 from es_bench.protocols.execution.faults import Heartbeat
 from es_bench.protocols.store import CurvePoint, Store
+from es_bench.protocols.store.backup import fsync_dir, fsync_file
 
 CHECKPOINTS_DIRNAME = "checkpoints"
 STATE_FILENAME = "state.json"
@@ -194,26 +195,11 @@ def discard(run_dir: str | Path, run_id: str) -> None:
         pass
 
 
-def _fsync_file(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        _fsync_file(path)
-    except OSError:  # directories cannot be opened for fsync everywhere
-        pass
-
-
 def write_atomically(path: Path, write: Callable[[Path], None]) -> None:
     """``write`` a temporary file beside ``path``, flush it to disk and rename it to ``path``."""
     tmp = path.with_name(path.name + ".tmp")
     write(tmp)
-    _fsync_file(tmp)
+    fsync_file(tmp)
     os.replace(tmp, path)
 
 
@@ -242,7 +228,7 @@ def save(ckpt: Checkpoint, model: Any) -> Checkpoint:
     done = replace(ckpt, files=files)
     text = json.dumps(done.to_json(), sort_keys=True)
     write_atomically(directory / STATE_FILENAME, lambda p: p.write_text(text, encoding="utf-8"))
-    _fsync_dir(directory)
+    fsync_dir(directory)
     keep = {STATE_FILENAME, *files.values()}
     for path in directory.iterdir():
         if path.name not in keep:

@@ -147,13 +147,13 @@ def copy_database(source: sqlite3.Connection, dest: Path) -> None:
                 raise sqlite3.DatabaseError(f"the copy fails its check: {verdict}")
         finally:
             target.close()
-        _fsync(tmp)
+        fsync_file(tmp)
         os.replace(tmp, dest)
     finally:
         Path(tmp).unlink(missing_ok=True)
         for suffix in ("-journal", WAL_SUFFIX, "-shm"):
             Path(str(tmp) + suffix).unlink(missing_ok=True)
-    _fsync_dir(dest.parent)
+    fsync_dir(dest.parent)
 
 
 def write_atomic(path: Path, data: str | bytes) -> Path:
@@ -186,7 +186,12 @@ def write_atomic(path: Path, data: str | bytes) -> Path:
     return path
 
 
-def _fsync(path: Path) -> None:
+def fsync_file(path: Path) -> None:
+    """Flush a file's data to disk (by path: opens, fsyncs and closes it).
+
+    Never call it on a live store: closing a descriptor of a database drops this process's
+    SQLite locks on it (see ``database._check_file``).
+    """
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -194,9 +199,9 @@ def _fsync(path: Path) -> None:
         os.close(fd)
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
     """Make a rename in ``path`` durable (best effort: not every platform can open a folder)."""
     try:
-        _fsync(path)
+        fsync_file(path)
     except OSError:
         pass
