@@ -41,6 +41,7 @@ from torch import nn
 
 import es_bench
 from es_bench.algos import ESAlgo
+from es_bench.algos.callbacks import per_generation
 
 CHEETAH = "HalfCheetah-v5"
 NET = [32, 32, 32, 32]
@@ -79,17 +80,18 @@ def esalgo_profile(generations: int, backend: str = "serial", n_workers: int | N
     stop = model._n_updates + generations
     steps0 = model.num_timesteps
     cpu = {"eval": 0.0, "critical": 0.0}
-    run_generation = model._run_generation
+    finish_generation = model._finish_generation
 
-    def timed(backend_):
-        result = run_generation(backend_)
+    def timed(pending):
+        result = finish_generation(pending)
         cpu["eval"] += result.cpu_seconds
         cpu["critical"] += result.critical_cpu_seconds
         return result
 
-    model._run_generation = timed
+    model._finish_generation = timed
     c0, t0 = time.process_time(), time.perf_counter()
-    model.learn(10**9, callback=lambda _l, _g: model._n_updates < stop, reset_num_timesteps=False)
+    model.learn(10**9, callback=per_generation(lambda _l, _g: model._n_updates < stop),
+                reset_num_timesteps=False)
     dt, master_cpu = time.perf_counter() - t0, time.process_time() - c0
     steps = model.num_timesteps - steps0
     model.close()
@@ -190,6 +192,8 @@ def run_flappy_once(seed: int, generations: int, eval_every: int) -> dict[str, A
     threshold = threshold_return("FlappyBird-v0", 0.25)
 
     class Clock(BaseCallback):
+        es_bench_per_generation = True  # once per generation, after the update
+
         def __init__(self) -> None:
             super().__init__()
             self.paused = 0.0
@@ -214,14 +218,14 @@ def run_flappy_once(seed: int, generations: int, eval_every: int) -> dict[str, A
     model = ESAlgo("MlpPolicy", "FlappyBird-v0", population_size=16, sigma=0.05,
                    learning_rate=0.005, seed=seed, backend="serial")
     idle = [0]
-    run_generation = model._run_generation
+    finish_generation = model._finish_generation
 
-    def counted(backend_):
-        result = run_generation(backend_)
+    def counted(pending):
+        result = finish_generation(pending)
         idle[0] += result.idle_steps
         return result
 
-    model._run_generation = counted
+    model._finish_generation = counted
     clock = Clock()
     model.learn(10**10, callback=clock, log_interval=None)
     wall = time.perf_counter() - clock.t0 - clock.paused

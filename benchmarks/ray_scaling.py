@@ -37,6 +37,8 @@ from es_bench import ESAlgo
 class _Timer(BaseCallback):
     """Stops ``learn`` after ``n`` generations; records each generation's end time and steps."""
 
+    es_bench_per_generation = True  # once per generation, after the update
+
     def __init__(self, n: int) -> None:
         super().__init__()
         self.n = n

@@ -20,6 +20,7 @@ import pytest
 import es_bench  # noqa: F401
 from es_bench.algos import ESAlgo, OpenAIES
 from es_bench.algos.batched import make_forward, spec_from_policy
+from es_bench.algos.callbacks import per_generation
 from es_bench.algos.rollouts import EvalTask
 
 
@@ -72,7 +73,7 @@ def test_flappy_learn_50_generations(benchmark):
     def run():
         model = ESAlgo("MlpPolicy", "FlappyBird-v0", population_size=16, sigma=0.05,
                        learning_rate=0.005, seed=0, backend="serial")
-        model.learn(10**9, callback=lambda _l, _g: model._n_updates < 50, log_interval=None)
+        model.learn(10**9, callback=per_generation(lambda _l, _g: model._n_updates < 50), log_interval=None)
         return model.num_timesteps
 
     steps = benchmark.pedantic(run, rounds=3, iterations=1)
@@ -86,7 +87,7 @@ def test_halfcheetah_generation_population16(benchmark):
 
     def generation():
         stop = model._n_updates + 1
-        model.learn(10**9, callback=lambda _l, _g: model._n_updates < stop,
+        model.learn(10**9, callback=per_generation(lambda _l, _g: model._n_updates < stop),
                     reset_num_timesteps=False, log_interval=None)
 
     benchmark.pedantic(generation, rounds=3, iterations=1)

@@ -79,9 +79,10 @@ def _in(module: str, room: str) -> bool:
 
 # (room, rooms it must not import)
 FORBIDDEN = [
-    ("es_bench.envs", ("es_bench.algos", "es_bench.protocols", "es_bench.cli")),
-    ("es_bench.algos", ("es_bench.protocols", "es_bench.cli")),
-    ("es_bench.protocols", ("es_bench.cli",)),
+    ("es_bench.envs", ("es_bench.algos", "es_bench.protocols", "es_bench.zoo", "es_bench.cli")),
+    ("es_bench.algos", ("es_bench.protocols", "es_bench.zoo", "es_bench.cli")),
+    ("es_bench.protocols", ("es_bench.zoo", "es_bench.cli")),
+    ("es_bench.zoo", ("es_bench.protocols", "es_bench.cli")),
     (
         "es_bench.protocols.store",
         (
@@ -92,7 +93,10 @@ FORBIDDEN = [
     ),
     ("es_bench.protocols.study", ("es_bench.protocols.execution", "es_bench.protocols.results")),
     ("es_bench.protocols.results", ("es_bench.protocols.execution", "es_bench.protocols.study")),
-    ("es_bench.errors", ("es_bench.envs", "es_bench.algos", "es_bench.protocols", "es_bench.cli")),
+    (
+        "es_bench.errors",
+        ("es_bench.envs", "es_bench.algos", "es_bench.protocols", "es_bench.zoo", "es_bench.cli"),
+    ),
 ]
 
 

@@ -5,7 +5,9 @@ the replicas of it that its workers keep. ``ESAlgo`` asks it for one generation 
 (:meth:`Backend.generation`): the backend asks the strategy for the generation's seeds,
 evaluates every candidate (:meth:`Backend.evaluate`, the part each backend implements), tells
 the master the fitness, has every replica apply the same update, and returns the rollouts'
-results and the update's statistics. The backend also keeps the replicas in step: it
+results and the update's statistics (``ESAlgo`` calls the two halves,
+:meth:`Backend.evaluate_generation` and :meth:`Backend.update`, with its per-step callbacks
+between them). The backend also keeps the replicas in step: it
 remembers the master's fingerprint after each update and sends the full state again when the
 master changed outside one (``ESAlgo.set_flat_params``, ``set_parameters``, a new strategy).
 
@@ -76,6 +78,21 @@ def build_rollouts(setup: WorkerSetup, indices: np.ndarray) -> LockstepRollouts:
     return LockstepRollouts(
         lanes, forward, setup.settings, len(indices), int(indices[0]), setup.population_size
     )
+
+
+@dataclass(frozen=True)
+class Evaluated:
+    """A generation asked and evaluated but not yet told (:meth:`Backend.evaluate_generation`).
+
+    Attributes:
+        ask: The generation's seeds.
+        result: The candidates' rollouts, in order.
+        eval_seconds: Wall time of the evaluation (replica sync and ask included).
+    """
+
+    ask: Ask
+    result: PopulationResult
+    eval_seconds: float
 
 
 @dataclass(frozen=True)
@@ -151,20 +168,35 @@ class Backend(ABC):
 
     def generation(self, task: EvalTask, learning_rate: float) -> Generation:
         """Ask, evaluate, and update master and replicas with step size ``learning_rate``."""
+        return self.update(self.evaluate_generation(task), learning_rate)
+
+    def evaluate_generation(self, task: EvalTask) -> Evaluated:
+        """The first half of :meth:`generation`: ask and evaluate, without updating anything.
+
+        Between this and :meth:`update` the master and the replicas still hold the parameters
+        the candidates were drawn around (``ESAlgo`` runs its per-step callbacks there). An
+        evaluated generation that is never updated leaves the replicas in step.
+        """
         t0 = time.perf_counter()
         strategy = self.strategy
         if self.has_replicas and strategy.fingerprint() != self._synced_fp:
             self.sync(strategy)  # changed outside an update
         ask = strategy.ask()
         result = self.evaluate(ask, task)
+        return Evaluated(ask, result, time.perf_counter() - t0)
+
+    def update(self, evaluated: Evaluated, learning_rate: float) -> Generation:
+        """The second half of :meth:`generation`: update master and replicas from the fitness."""
         t1 = time.perf_counter()
+        ask, result = evaluated.ask, evaluated.result
+        strategy = self.strategy
         fitness = result.fitness
         strategy.learning_rate = learning_rate
         stats = self._tell_master(ask, fitness)
         if self.has_replicas:
             self._tell_replicas(ask, np.asarray(fitness, dtype=np.float64), float(learning_rate))
             self._synced_fp = strategy.fingerprint()
-        return Generation(ask, result, stats, t1 - t0, time.perf_counter() - t1)
+        return Generation(ask, result, stats, evaluated.eval_seconds, time.perf_counter() - t1)
 
     def _tell_master(self, ask: Ask, fitness: np.ndarray) -> TellStats:
         """Update the master (backends that built the noise elsewhere pass it on)."""
@@ -217,6 +249,7 @@ class SerialBackend(Backend):
 
 __all__ = [
     "Backend",
+    "Evaluated",
     "Generation",
     "SerialBackend",
     "WorkerSetup",

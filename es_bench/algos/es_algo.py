@@ -28,8 +28,11 @@ class ESAlgo(PopulationAlgorithm):
 
     Args:
         policy: ``"MlpPolicy"``, ``"CnnPolicy"`` or an :class:`ESPolicy` subclass.
-        env: An env id, a ``gym.Env`` (rebuilt from its spec for the population lanes when
-            possible) or an SB3 ``VecEnv`` (used as given, serial backend only).
+        env: An env id or ``EnvSpec`` (lanes built from it: the native vector env where it has
+            one), a ``gym.Env`` (used as given: every lane is a copy of it, wrappers and
+            attributes included; one that cannot be pickled is played in-process, serial
+            backend only) or an SB3 ``VecEnv`` (used as given, serial backend only; a
+            ``VecNormalize`` is refused: ES normalises observations itself).
         population_size: Candidates per generation (even with antithetic sampling).
         sigma: Parameter-noise standard deviation (> 0).
         learning_rate: Optimiser step size, or a schedule of the remaining progress (1 -> 0).
@@ -69,6 +72,9 @@ class ESAlgo(PopulationAlgorithm):
     """
 
     es: OpenAIES
+    #: ``load`` overrides that rebuild the strategy from its saved state (docs/saving.md).
+    _strategy_keys = ("sigma", "population_size", "antithetic", "fitness_shaping", "optimizer",
+                      "momentum", "beta1", "beta2", "weight_decay")
 
     def __init__(
         self,
@@ -150,6 +156,22 @@ class ESAlgo(PopulationAlgorithm):
             maximize=True,
             seed=seed,
         )
+
+    def _refit_strategy(self) -> None:
+        """Rebuild the loaded optimiser with the model's hyperparameters (``load`` overrides).
+
+        Keeps the mean, the moments, the step count and the noise generator; a change of
+        ``optimizer`` (Adam moments are not SGD's velocity) starts from zero moments.
+
+        Raises:
+            ConfigError: If a new value is invalid (e.g. an odd population with antithetic).
+        """
+        state = self.es.state_dict()
+        config = state["config"]
+        if self.optimizer != config["optimizer"]:
+            state.update(m=np.zeros_like(state["m"]), v=np.zeros_like(state["v"]), step_count=0)
+        config.update({key: getattr(self, key) for key in self._strategy_keys})
+        self.es = OpenAIES.from_state_dict(state)
 
 
 __all__ = ["ESAlgo", "ESProgressBarCallback"]

@@ -2,7 +2,9 @@
 
 A :class:`Lanes` object runs one episode per lane, seeded per lane, and returns batched
 observations, rewards and done flags. Lanes are built from an :class:`EnvRecipe` (a picklable
-env id / ``EnvSpec``), so every worker process builds its own:
+env id / ``EnvSpec``, or a pickled copy of a ``gym.Env`` instance: every lane is then a copy of
+that instance as it was given, wrappers and attributes included), so every worker process
+builds its own:
 
 * :class:`VectorLanes` wraps a Gymnasium ``VectorEnv``: the env's native ``vector_entry_point``
   (e.g. ``FlappyBird-v0``: one NumPy call steps every lane) or Gymnasium's ``AsyncVectorEnv``.
@@ -17,16 +19,19 @@ Channel-last image observations are transposed to channel-first, as SB3's
 
 from __future__ import annotations
 
+import pickle
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any
 
+import cloudpickle
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.registration import EnvSpec
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_wrapper
 
-from es_bench.errors import bad_value
+from es_bench.errors import ConfigError, bad_value
 
 VECTORIZATION_MODES = ("auto", "vector_entry_point", "sync", "async")
 
@@ -62,22 +67,39 @@ class EnvRecipe:
     """How to rebuild an environment in any process.
 
     Attributes:
-        spec: The Gymnasium ``EnvSpec`` (id, entry points, kwargs, recorded wrappers).
+        spec: The Gymnasium ``EnvSpec`` (id, entry points, kwargs, recorded wrappers); for an
+            env instance its spec, or ``None``.
         vectorization_mode: ``"vector_entry_point"``, ``"sync"`` or ``"async"`` (resolved).
+        env_bytes: For an env instance: the instance as given, cloudpickled; every lane is a
+            copy of it (``spec`` is then not used to build anything).
     """
 
-    spec: EnvSpec
+    spec: EnvSpec | None
     vectorization_mode: str
+    env_bytes: bytes | None = None
 
     @property
     def env_id(self) -> str:
-        """The spec's id."""
-        return self.spec.id
+        """The spec's id (``"<env instance>"`` for an instance without a spec)."""
+        return "<env instance>" if self.spec is None else self.spec.id
+
+    @property
+    def max_episode_steps(self) -> int | None:
+        """The spec's episode limit (``None`` without one)."""
+        return None if self.spec is None else self.spec.max_episode_steps
+
+    def copy_env(self) -> gym.Env:
+        """A fresh copy of the env instance this recipe was made from."""
+        return pickle.loads(self.env_bytes)  # bytes this process cloudpickled itself
 
     def make_lanes(self, num_lanes: int) -> Lanes:
         """Build ``num_lanes`` lanes of this environment."""
         if num_lanes < 1:
             raise bad_value("num_lanes", num_lanes, "use an integer >= 1")
+        if self.env_bytes is not None:
+            if self.vectorization_mode == "async":
+                return VectorLanes(gym.vector.AsyncVectorEnv([self.copy_env] * num_lanes))
+            return SyncLanes([self.copy_env() for _ in range(num_lanes)])
         if self.vectorization_mode == "sync":
             return SyncLanes([gym.make(self.spec) for _ in range(num_lanes)])
         if self.vectorization_mode == "vector_entry_point":
@@ -102,10 +124,6 @@ def make_native(spec: EnvSpec, num_envs: int) -> gym.vector.VectorEnv:
         )
     except TypeError:
         return gym.make_vec(spec, num_envs=num_envs, vectorization_mode="vector_entry_point")
-
-
-def _recreatable(spec: EnvSpec) -> bool:
-    return all(w.kwargs is not None for w in spec.additional_wrappers)
 
 
 def _fixed_action(space: spaces.Space, n: int) -> np.ndarray:
@@ -145,28 +163,44 @@ def native_lanes_are_independent(spec: EnvSpec) -> bool:
             env.close()
 
 
+def refuse_vec_normalize(env: Any) -> None:
+    """Raise a ConfigError for a ``VecNormalize``-wrapped VecEnv (ESAlgo normalises itself).
+
+    ES keeps its own observation statistics (``normalize_observations=True``, inside the
+    policy); under VecNormalize every observation would be normalised twice and the fitness
+    would be VecNormalize's scaled reward.
+    """
+    if isinstance(env, VecEnv) and unwrap_vec_wrapper(env, VecNormalize) is not None:
+        raise ConfigError(
+            "invalid env: got a VecNormalize-wrapped VecEnv; ESAlgo normalises observations itself "
+            "(normalize_observations=True, the default for vector observations): pass the env "
+            "inside it (vec_normalize.venv) or the env id"
+        )
+
+
 def recipe_for(env: Any, vectorization_mode: str = "auto") -> EnvRecipe | None:
-    """Return a recipe for an env id, ``EnvSpec`` or ``gym.Env``; ``None`` if it cannot be rebuilt.
+    """Return a recipe for an env id, ``EnvSpec`` or ``gym.Env``; ``None`` for anything else.
 
     Args:
-        env: An id string, an ``EnvSpec``, a ``gym.Env`` made with ``gym.make`` (its spec,
-            including recorded wrappers, is reused), or anything else (-> ``None``).
+        env: An id string or ``EnvSpec`` (lanes are built from it), a ``gym.Env`` instance
+            (lanes are copies of it, see :func:`instance_recipe`), or anything else (-> ``None``:
+            an SB3 VecEnv, evaluated in-process as given).
         vectorization_mode: ``"auto"`` uses the id's ``vector_entry_point`` when it has one,
             no extra wrappers, and passes :func:`native_lanes_are_independent`; else ``"sync"``.
 
     Raises:
-        ConfigError: For an unknown mode, or ``"vector_entry_point"`` on an env without one.
+        ConfigError: For an unknown mode, ``"vector_entry_point"`` on an env without one (or on
+            an env instance), or a ``VecNormalize``-wrapped VecEnv.
     """
     if vectorization_mode not in VECTORIZATION_MODES:
         raise bad_value("vectorization_mode", vectorization_mode, f"use one of {VECTORIZATION_MODES}")
+    refuse_vec_normalize(env)
     if isinstance(env, str):
         spec = gym.spec(env)
     elif isinstance(env, EnvSpec):
         spec = env
     elif isinstance(env, gym.Env):
-        spec = env.spec
-        if spec is None or not _recreatable(spec):
-            return None
+        return instance_recipe(env, vectorization_mode)
     else:
         return None
     native_ok = spec.vector_entry_point is not None and not spec.additional_wrappers
@@ -182,6 +216,33 @@ def recipe_for(env: Any, vectorization_mode: str = "auto") -> EnvRecipe | None:
     else:
         mode = vectorization_mode
     return EnvRecipe(spec, mode)
+
+
+def instance_recipe(env: gym.Env, vectorization_mode: str = "auto") -> EnvRecipe | None:
+    """A recipe whose lanes are copies of ``env`` as given (``None`` if it cannot be copied).
+
+    The instance is cloudpickled once, now: its wrappers and attributes are what every lane
+    (in this process or a worker) gets, and later changes to ``env`` are not seen. ``"auto"``
+    is ``"sync"``. An instance that cannot be pickled gives ``None``: the model then plays its
+    episodes on that very instance, in-process (``backend="serial"`` only).
+
+    Raises:
+        ConfigError: For ``"vector_entry_point"`` (the native vector env is built from an id).
+    """
+    if vectorization_mode == "vector_entry_point":
+        name = env.spec.id if env.spec is not None else "the env id"
+        raise bad_value(
+            "vectorization_mode", vectorization_mode,
+            f"the native vector env is built from an env id, not an instance: pass {name!r} "
+            "(an id or EnvSpec) instead of the env instance, or use 'sync' or 'async'",
+        )
+    try:
+        env_bytes = cloudpickle.dumps(env)
+        pickle.loads(env_bytes).close()  # a copy must be buildable
+    except Exception:  # any failure: the instance itself is used in-process
+        return None
+    mode = "sync" if vectorization_mode == "auto" else vectorization_mode
+    return EnvRecipe(env.spec, mode, env_bytes)
 
 
 class Lanes(ABC):
@@ -305,7 +366,9 @@ __all__ = [
     "Lanes",
     "SyncLanes",
     "VectorLanes",
+    "instance_recipe",
     "is_image_box",
     "needs_transpose",
     "recipe_for",
+    "refuse_vec_normalize",
 ]

@@ -6,16 +6,18 @@
 the rest is here. Each generation (one ``learn`` iteration):
 
 1. the model draws ``E`` episode seeds and asks its backend (:mod:`es_bench.algos.backends`)
-   for a generation with the current learning rate;
-2. the backend asks the strategy for the noise seeds, evaluates the ``P`` candidates x ``E``
-   episodes in lockstep with one batched forward pass per step (:mod:`es_bench.algos.rollouts`),
-   tells the master strategy and its workers' replicas the fitness, and returns the rollouts
-   and the update's statistics;
-3. the policy receives the new parameters and the observation statistics absorb the
-   observations the candidates saw (Salimans et al. 2017);
-4. ``num_timesteps`` grows by the exact number of env steps of those episodes, the callbacks'
-   ``on_step`` runs once (returning ``False`` stops training) and logs are written every
-   ``log_interval`` generations.
+   to evaluate a generation: the backend asks the strategy for the noise seeds and evaluates the
+   ``P`` candidates x ``E`` episodes in lockstep with one batched forward pass per step
+   (:mod:`es_bench.algos.rollouts`);
+2. the callbacks' ``on_step`` runs once per lockstep step of those rollouts, ``num_timesteps``
+   growing by the lanes stepped at that step, before anything is updated
+   (:mod:`es_bench.algos.callbacks`); a ``False`` stops training and discards the generation;
+3. the backend tells the master strategy and its workers' replicas the fitness with the current
+   learning rate; the policy receives the new parameters and the observation statistics absorb
+   the observations the candidates saw (Salimans et al. 2017);
+4. ``num_timesteps`` has grown by the exact number of env steps of those episodes; callbacks
+   marked :func:`~es_bench.algos.callbacks.per_generation` run once (es_bench's protocol runner
+   evaluates there) and logs are written every ``log_interval`` generations.
 
 Everything that determines the future (parameters, optimiser moments, both random generators,
 observation statistics, counters) is saved by :meth:`save`, so a model saved between
@@ -33,26 +35,24 @@ import sys
 import time
 import zipfile
 from abc import abstractmethod
+from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
 import numpy as np
 import torch as th
+from gymnasium.envs.registration import EnvSpec
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import (
-    BaseCallback,
-    CallbackList,
-    ConvertCallback,
-    ProgressBarCallback,
-)
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.running_mean_std import RunningMeanStd
-from stable_baselines3.common.save_util import open_path
+from stable_baselines3.common.save_util import load_from_zip_file, open_path
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import safe_mean
 
 from es_bench.algos import model_state
+from es_bench.algos.backend_base import Evaluated
 from es_bench.algos.backends import (
     Backend,
     WorkerSetup,
@@ -62,7 +62,9 @@ from es_bench.algos.backends import (
     resolve_backend,
 )
 from es_bench.algos.batched import spec_from_policy
-from es_bench.algos.lanes import VECTORIZATION_MODES, EnvRecipe, recipe_for
+from es_bench.algos.callbacks import ESProgressBarCallback, GenerationCallbacks, StepLayout
+from es_bench.algos.lanes import VECTORIZATION_MODES, EnvRecipe, recipe_for, refuse_vec_normalize
+from es_bench.algos.load_overrides import check_load_overrides
 from es_bench.algos.policies import CnnPolicy, ESPolicy, MlpPolicy, check_spaces
 from es_bench.algos.rollouts import EvalSettings, EvalTask, NonFiniteObservationError, PopulationResult
 from es_bench.algos.strategy import AskTellStrategy
@@ -76,6 +78,8 @@ _GIVE_A_MODEL = "give a file written by model.save(...)"
 _RUNTIME_FIELDS = ("_backend", "_env_recipe", "_forward_spec")
 #: es_bench objects saved through their own arrays-and-JSON encodings (see ``model_state``).
 _OBJECT_FIELDS = ("es", "obs_rms", "_episode_rng")
+#: The policy buffers that hold the observation statistics.
+_OBS_STATS_KEYS = ("obs_mean", "obs_var", "obs_count")
 #: What the pickles of zips written before ``model_state.FORMAT`` must hold.
 _LEGACY_TYPES: dict[str, type] = {
     "es": object,
@@ -84,17 +88,14 @@ _LEGACY_TYPES: dict[str, type] = {
 }
 
 
-class ESProgressBarCallback(ProgressBarCallback):
-    """SB3's progress bar, advanced by the env steps of each generation (not ``num_envs``)."""
+@dataclass(frozen=True)
+class _Pending:
+    """A generation evaluated but not yet told (between the per-step callbacks and the update)."""
 
-    def _on_training_start(self) -> None:
-        super()._on_training_start()
-        self._last = self.model.num_timesteps
-
-    def _on_step(self) -> bool:
-        self.pbar.update(self.model.num_timesteps - self._last)
-        self._last = self.model.num_timesteps
-        return True
+    backend: Backend
+    evaluated: Evaluated
+    learning_rate: float
+    timesteps_before: int
 
 
 class PopulationAlgorithm(BaseAlgorithm):
@@ -145,6 +146,8 @@ class PopulationAlgorithm(BaseAlgorithm):
             raise bad_value("backend", backend, f"use 'auto' or one of {', '.join(backend_names())}")
         self.vectorization_mode = vectorization_mode
         self._env_recipe: EnvRecipe | None = recipe_for(env, vectorization_mode) if env is not None else None
+        if isinstance(env, EnvSpec):
+            env = gym.make(env)
         super().__init__(
             policy=policy,
             env=env,
@@ -168,7 +171,6 @@ class PopulationAlgorithm(BaseAlgorithm):
         self.backend_kwargs = {} if backend_kwargs is None else backend_kwargs
         self.batched_forward = batched_forward
         self.es = None  # type: ignore[assignment]  # built by _setup_model (or restored by load)
-        self.obs_rms: RunningMeanStd | None = None
         self._episode_rng: np.random.Generator | None = None
         self._backend: Backend | None = None
 
@@ -198,16 +200,23 @@ class PopulationAlgorithm(BaseAlgorithm):
         self._validate()
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
+        if self.normalize_observations is None:
+            self.normalize_observations = not is_image_space(self.observation_space, check_channels=False)
+        given_rms = self.__dict__.pop("obs_rms", None)  # SB3's load puts saved fields in __dict__
         self.policy = self.policy_class(  # type: ignore[assignment]
-            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+            self.observation_space,
+            self.action_space,
+            self.lr_schedule,
+            normalize_observations=bool(self.normalize_observations),
+            clip_obs=self.clip_obs,
+            obs_norm_epsilon=self.obs_norm_epsilon,
+            **self.policy_kwargs,
         )
         self.policy = self.policy.to(self.device)
         self.policy.set_training_mode(False)
         self._forward_spec = spec_from_policy(self.policy)
-        if self.normalize_observations is None:
-            self.normalize_observations = not is_image_space(self.observation_space, check_channels=False)
-        if self.normalize_observations and self.obs_rms is None:
-            self.obs_rms = RunningMeanStd(shape=self.observation_space.shape)
+        if given_rms is not None:
+            self.obs_rms = given_rms
         if self.es is None:
             seed = self.seed
             if seed is None:
@@ -234,7 +243,8 @@ class PopulationAlgorithm(BaseAlgorithm):
 
     def _es_bench_fields(self) -> list[str]:
         """The attributes es_bench adds to SB3's (hyperparameters, strategy, statistics, generator)."""
-        return [n for n in vars(self) if n not in model_state.SB3_FIELDS and n not in _RUNTIME_FIELDS]
+        names = [n for n in vars(self) if n not in model_state.SB3_FIELDS and n not in _RUNTIME_FIELDS]
+        return names if "obs_rms" in names else [*names, "obs_rms"]  # a property of the policy's buffers
 
     # ------------------------------------------------------------------ parameters
     def get_flat_params(self) -> np.ndarray:
@@ -252,24 +262,54 @@ class PopulationAlgorithm(BaseAlgorithm):
         exact_match: bool = True,
         device: th.device | str = "auto",
     ) -> None:
-        """Load policy parameters (SB3 semantics) and make them the strategy's mean."""
-        super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
+        """Load policy parameters (SB3 semantics) and make them the strategy's mean.
+
+        The policy's parameters include its observation statistics (``policy.obs_mean``,
+        ``obs_var``, ``obs_count``); parameters without them (zips saved before the statistics
+        moved into the policy) keep the model's current statistics.
+        """
+        params = load_path_or_dict
+        if not isinstance(params, dict):
+            _, params, _ = load_from_zip_file(params, device=device, load_data=False)
+        params = _with_obs_stats(params, self.policy)
+        super().set_parameters(params, exact_match=exact_match, device=device)
         if self.es is not None:
             self.es.set_theta(self.policy.get_flat_params())
+
+    @property
+    def obs_rms(self) -> RunningMeanStd | None:
+        """The observation statistics: a ``RunningMeanStd`` view of the policy's buffers (None when off).
+
+        Reading ``mean``/``var`` gives read-only copies; ``update``, ``update_from_moments`` and
+        assigning ``model.obs_rms = rms`` write into ``model.policy`` (so ``policy.save``,
+        ``state_dict`` and ``get_parameters`` carry them).
+        """
+        policy = getattr(self, "policy", None)
+        if policy is None:
+            return self.__dict__.get("obs_rms")
+        return policy.obs_rms
+
+    @obs_rms.setter
+    def obs_rms(self, value: RunningMeanStd | None) -> None:
+        policy = getattr(self, "policy", None)
+        if policy is None:  # before _setup_model, which moves it into the policy
+            self.__dict__["obs_rms"] = value
+        elif value is not None:
+            policy.set_obs_stats(value)
+        elif policy.normalize_observations:
+            raise bad_value(
+                "obs_rms", None, "this model normalises observations; give a RunningMeanStd of its shape"
+            )
 
     def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
         """``clip((obs - mean) / sqrt(var + eps), -clip_obs, clip_obs)`` as float32, like VecNormalize.
 
         The same numbers as ``VecNormalize.normalize_obs`` with these statistics, ``epsilon`` and
-        ``clip_obs`` (float64 arithmetic, float32 result), and as the training forward pass.
-        Returns ``obs`` unchanged when observation normalization is off.
+        ``clip_obs`` (float64 arithmetic, float32 result), as the training forward pass and as
+        ``model.policy``'s own forward. Returns ``obs`` unchanged when observation normalization
+        is off.
         """
-        if not self.normalize_observations or self.obs_rms is None:
-            return obs
-        rms = self.obs_rms
-        return np.clip(
-            (obs - rms.mean) / np.sqrt(rms.var + self.obs_norm_epsilon), -self.clip_obs, self.clip_obs
-        ).astype(np.float32)
+        return self.policy.normalize_obs(obs)
 
     def predict(
         self,
@@ -278,14 +318,14 @@ class PopulationAlgorithm(BaseAlgorithm):
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """Return the policy's action for (normalized) observations; ES policies are deterministic."""
-        return self.policy.predict(self.normalize_obs(observation), state, episode_start, deterministic)
+        """Return the policy's action for raw observations (the policy normalises them); deterministic."""
+        return self.policy.predict(observation, state, episode_start, deterministic)
 
     # ------------------------------------------------------------------ backend
     def _settings(self) -> EvalSettings:
         cap = self.max_episode_steps
         if cap is None and self._env_recipe is not None:
-            cap = self._env_recipe.spec.max_episode_steps
+            cap = self._env_recipe.max_episode_steps
         return EvalSettings(
             episodes_per_candidate=int(self.episodes_per_candidate),
             normalize_obs=bool(self.normalize_observations),
@@ -330,22 +370,26 @@ class PopulationAlgorithm(BaseAlgorithm):
     def set_env(self, env: GymEnv | str, force_reset: bool = True) -> None:
         """Replace the environment (ids are accepted); the population lanes are rebuilt."""
         recipe = recipe_for(env, self.vectorization_mode)
-        if isinstance(env, str):
+        if isinstance(env, (str, EnvSpec)):
             env = gym.make(env)
         super().set_env(env, force_reset=force_reset)
         self.close()
         self._env_recipe = recipe
 
     # ------------------------------------------------------------------ learning
-    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
+    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> GenerationCallbacks:
+        """SB3's callback handling, split into per-step and per-generation callbacks.
+
+        SB3's ``ProgressBarCallback`` (which counts ``num_envs`` per call) is replaced by
+        :class:`~es_bench.algos.callbacks.ESProgressBarCallback` (see :mod:`es_bench.algos.callbacks`).
+        """
         if isinstance(callback, list):
             callback = CallbackList(callback)
-        if not isinstance(callback, BaseCallback):
+        if callback is not None and not isinstance(callback, BaseCallback):
             callback = ConvertCallback(callback)
-        if progress_bar:
-            callback = CallbackList([callback, ESProgressBarCallback()])
-        callback.init_callback(self)
-        return callback
+        callbacks = GenerationCallbacks.build(callback, progress_bar)
+        callbacks.init_callback(self)
+        return callbacks
 
     def _setup_learn(
         self,
@@ -377,10 +421,21 @@ class PopulationAlgorithm(BaseAlgorithm):
     ) -> SelfPopulationAlgorithm:
         """Run generations until ``total_timesteps`` env steps have been used.
 
+        Callbacks see training in env steps, as with an SB3 VecEnv whose envs are the lanes:
+        after a generation's rollouts and before its update, ``on_step`` runs once per lockstep
+        step with ``num_timesteps`` advanced by the lanes stepped at that step (so
+        ``EvalCallback(eval_freq=...)`` and ``CheckpointCallback(save_freq=...)`` count lockstep
+        steps, and an evaluation at ``num_timesteps`` sees the parameters of that moment);
+        ``locals`` hold ``dones`` and ``infos`` per lane (Monitor's ``{"episode": ...}`` for the
+        episodes ending at that step). A ``False`` stops training and discards the generation in
+        progress: no update, and the model (``num_timesteps``, random generators included) is
+        left as it was when the generation began, so ``save`` + ``load`` + ``learn`` continue
+        bit for bit. Callbacks marked :func:`~es_bench.algos.callbacks.per_generation` run
+        once per generation, after the update (their ``False`` keeps that update).
+
         Args:
             total_timesteps: Env-step budget (a lower bound: the last generation completes).
-            callback: SB3 callback(s); ``on_step`` runs once per generation and ``False`` stops
-                training (``EvalCallback``'s ``eval_freq`` therefore counts generations).
+            callback: SB3 callback(s), a list of them, or a function ``(locals, globals) -> bool``.
             log_interval: Dump logs every this many generations (``None``: never).
             tb_log_name: TensorBoard run name.
             reset_num_timesteps: Reset the step counter (``False`` continues a previous run).
@@ -392,37 +447,92 @@ class PopulationAlgorithm(BaseAlgorithm):
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
+        assert isinstance(callback, GenerationCallbacks)
         callback.on_training_start(locals(), globals())
         backend = self._get_backend()
         iteration = 0
         while self.num_timesteps < total_timesteps:
             self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
             callback.on_rollout_start()
-            result = self._run_generation(backend)
-            iteration += 1
-            # What SB3 callbacks read from ``locals``: one finished episode per candidate episode.
-            dones = np.ones(result.returns.size, dtype=bool)
-            infos = [
-                {"episode": {"r": float(r), "l": int(n)}}
-                for r, n in zip(result.returns.ravel(), result.lengths.ravel(), strict=True)
-            ]
-            callback.update_locals(locals())
-            if not callback.on_step():
-                break
+            rewind = self._rewind_point() if callback.per_step else None
+            pending = self._evaluate_generation(backend)
+            if rewind is not None:
+                try:
+                    go_on = self._replay_steps(callback, pending, total_timesteps, iteration)
+                except BaseException:
+                    self._rewind(rewind)
+                    raise
+                if not go_on:
+                    self._rewind(rewind)
+                    break
             callback.on_rollout_end()
+            result = self._finish_generation(pending)
+            iteration += 1
+            if callback.per_generation:
+                # What per-generation callbacks read from ``locals``: every episode of the generation.
+                dones = np.ones(result.returns.size, dtype=bool)
+                infos = [
+                    {"episode": {"r": float(r), "l": int(n)}}
+                    for r, n in zip(result.returns.ravel(), result.lengths.ravel(), strict=True)
+                ]
+                if not callback.on_generation_end(locals()):
+                    break
             if log_interval is not None and iteration % log_interval == 0:
                 self.dump_logs(iteration)
         callback.on_training_end()
         return self
 
-    def _run_generation(self, backend: Backend) -> PopulationResult:
-        """Run one generation on ``backend``, update the policy and statistics; return the rollouts."""
+    def _rewind_point(self) -> tuple[dict[str, Any], dict[str, Any], int]:
+        """What a generation's ask and seed draws change (restored by :meth:`_rewind`)."""
+        return self.es.state_dict(), self._episode_rng.bit_generator.state, self.num_timesteps
+
+    def _rewind(self, point: tuple[dict[str, Any], dict[str, Any], int]) -> None:
+        """Undo a generation that was evaluated but not told (its ask, its seeds, its steps)."""
+        state, rng_state, timesteps = point
+        load = getattr(self.es, "load_state_dict", None)
+        if callable(load):
+            load(state)
+        else:
+            self.es = type(self.es).from_state_dict(state)  # the backend re-syncs its replicas
+        self._episode_rng.bit_generator.state = rng_state
+        self.num_timesteps = timesteps
+
+    def _replay_steps(
+        self, callbacks: GenerationCallbacks, pending: _Pending, total_timesteps: int, iteration: int
+    ) -> bool:
+        """The per-step ``on_step`` calls of an evaluated generation; ``False`` if one stops training.
+
+        A callback that raises leaves the model as a ``False`` does (the generation undone).
+        """
+        result = pending.evaluated.result
+        if self._env_recipe is None:  # an SB3 VecEnv, its slots handed the next episode as one ends
+            layout = StepLayout.slots(result.lengths, self.env.num_envs)
+        else:
+            layout = StepLayout.lockstep(result.lengths)
+        base = {
+            "self": self,
+            "callback": callbacks,
+            "total_timesteps": total_timesteps,
+            "iteration": iteration,
+            "result": result,
+        }
+        elapsed = time.time() - self.start_time / 1e9
+        return callbacks.on_env_steps(self, layout, result.returns.ravel(), base, elapsed)
+
+    def _evaluate_generation(self, backend: Backend) -> _Pending:
+        """Draw the episode seeds and have ``backend`` evaluate a generation (nothing updated yet)."""
         seeds = self._episode_rng.integers(0, _SEED_BOUND, size=int(self.episodes_per_candidate))
         mean = var = None
         if self.normalize_observations:
             mean, var = self.obs_rms.mean.copy(), self.obs_rms.var.copy()
         lr = float(self.lr_schedule(self._current_progress_remaining))
-        gen = backend.generation(EvalTask(seeds, mean, var), lr)
+        evaluated = backend.evaluate_generation(EvalTask(seeds, mean, var))
+        return _Pending(backend, evaluated, lr, int(self.num_timesteps))
+
+    def _finish_generation(self, pending: _Pending) -> PopulationResult:
+        """Update strategy, policy and statistics from an evaluated generation; return the rollouts."""
+        lr = pending.learning_rate
+        gen = pending.backend.update(pending.evaluated, lr)
         result, stats = gen.result, gen.stats
         self.policy.set_flat_params(self.es.theta)
         moments = result.obs_moments()
@@ -433,7 +543,7 @@ class PopulationAlgorithm(BaseAlgorithm):
                     "ES refuses to update its observation statistics with them: check the env's observations"
                 )
             self.obs_rms.update_from_moments(*moments)
-        self.num_timesteps += result.env_steps
+        self.num_timesteps = pending.timesteps_before + result.env_steps
         self._n_updates += 1
         self._episode_num += result.returns.size
         now = time.time() - self.start_time / 1e9
@@ -554,8 +664,10 @@ class PopulationAlgorithm(BaseAlgorithm):
         """
         raw = _read_bytes(path)
         sb3_custom, before_setup, after_load = _saved_es_bench_state(raw, custom_objects)
+        check_load_overrides(cls, kwargs, {**_saved_plain_fields(raw), **before_setup})
+        refuse_vec_normalize(env)
         given_env = env
-        if isinstance(env, str):
+        if isinstance(env, (str, EnvSpec)):
             env = gym.make(env)
         model = super().load(
             io.BytesIO(raw),
@@ -567,10 +679,51 @@ class PopulationAlgorithm(BaseAlgorithm):
             **{**before_setup, **kwargs},
         )
         model._restore_objects(after_load)
+        if any(key in kwargs for key in cls._strategy_keys):
+            model._refit_strategy()
         mode = model.vectorization_mode
         model._env_recipe = recipe_for(given_env, mode) if given_env is not None else None
         model._backend = None
         return model
+
+    #: ``load`` overrides that rebuild the strategy (:meth:`_refit_strategy`).
+    _strategy_keys: ClassVar[tuple[str, ...]] = ("population_size",)
+
+    def _refit_strategy(self) -> None:
+        """Rebuild the loaded strategy with the overridden :attr:`_strategy_keys`, keeping its state.
+
+        Subclasses whose strategy can be rebuilt implement it (``ESAlgo`` does).
+        """
+        raise ConfigError(
+            f"{type(self).__name__}.load cannot change {', '.join(self._strategy_keys)}: "
+            "build a new model and copy the weights with set_parameters(loaded.get_parameters())"
+        )
+
+
+def _with_obs_stats(params: dict[str, Any], policy: ESPolicy) -> dict[str, Any]:
+    """``params`` with the policy's current observation statistics where they have none.
+
+    Raises:
+        ConfigError: If they hold statistics and the policy normalises no observations.
+    """
+    given = params.get("policy")
+    if not isinstance(given, dict):
+        return params
+    own = {k: v for k, v in policy.state_dict().items() if k in _OBS_STATS_KEYS}
+    extra = sorted(k for k in given if k in _OBS_STATS_KEYS and k not in own)
+    if extra:
+        raise bad_value(
+            "parameters", f"observation statistics {', '.join(extra)}",
+            "this model has normalize_observations=False; build it with normalize_observations=True",
+        )
+    missing = {k: v for k, v in own.items() if k not in given}
+    return {**params, "policy": {**given, **missing}} if missing else params
+
+
+def _saved_plain_fields(raw: bytes) -> dict[str, Any]:
+    """The JSON (not pickled) values of a model zip's ``data``."""
+    with zipfile.ZipFile(io.BytesIO(raw)) as archive:
+        return {k: v for k, v in _data_json(archive).items() if not _is_pickle(v)}
 
 
 def _read_bytes(path: str | pathlib.Path | io.BufferedIOBase) -> bytes:

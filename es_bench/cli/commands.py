@@ -21,6 +21,8 @@ from es_bench.protocols.results.formatting import text_table
 from es_bench.protocols.store import Store
 from es_bench.protocols.study.defaults import entry_settings, wrap_settings
 from es_bench.protocols.study.loader import load_protocol
+from es_bench.protocols.study.plan import count_runs
+from es_bench.protocols.study.search_space import describe_search
 
 # The results modules (summary tables, report, leaderboard) import SciPy and matplotlib, about
 # 2 s of start-up: they are imported by the subcommands that print results, so that
@@ -92,17 +94,23 @@ def cmd_validate(protocol: str, out: TextIO | None = None) -> int:
     loaded = load_protocol(protocol)
     specs, thresholds = plan_protocol(loaded)
     p = loaded.protocol
-    print(f"{protocol}: ok: {p.name}, env {p.env.id}, {len(specs)} runs", file=out)
+    trial_runs = sum(n for name, n in count_runs(p).items() if p.algorithms[name].search is not None)
+    searched = f" and {trial_runs} search trial runs" if trial_runs else ""
+    print(f"{protocol}: ok: {p.name}, env {p.env.id}, {len(specs)} runs{searched}", file=out)
     for name, entry in p.algorithms.items():
         n_points = len({s.grid_index for s in specs if s.entry == name})
         pre = f", pretrained from {entry.pretrain.source}" if entry.pretrain else ""
         settings = entry_settings(p, name)
         n_default = sum(s.is_default for s in settings)
+        shape = f"{n_points} grid point(s) x {len(p.seeds)} seed(s)" if entry.search is None else "a search"
         print(
-            f"  {name}: {entry.algo}{pre}, {n_points} grid point(s) x {len(p.seeds)} seed(s); "
+            f"  {name}: {entry.algo}{pre}, {shape}; "
             f"{n_default} of {len(settings)} settings are defaults (marked)",
             file=out,
         )
+        if entry.search is not None:
+            for line in describe_search(p, entry):
+                print(f"    {line}", file=out)
         for line in wrap_settings(settings, width=100, indent="    "):
             print(line, file=out)
     thr = ", ".join(f"{f:g} -> {t:.2f}" for f, t in thresholds)
@@ -139,14 +147,60 @@ def _given(what: str, value: str) -> str:
     return value
 
 
-def cmd_report(run_dir: str, out: TextIO | None = None) -> int:
-    """``es-bench report``: summary table and (if available) plots + markdown report."""
-    from es_bench.protocols.results.terminal import summary_table
+def cmd_claims(claims_file: str, out_file: str | None, base: str, out: TextIO | None = None) -> int:
+    """``es-bench claims``: grade a claims file and print (or write) the findings page."""
+    from es_bench.protocols.results.claims import grade_claims, load_claims, render_findings, write_findings
 
     out = out or sys.stdout
+    _given("CLAIMS", claims_file)
+    if out_file is not None:
+        path = write_findings(claims_file, _given("--out", out_file), base)
+        print(f"wrote {path}", file=out)
+        return 0
+    spec = load_claims(claims_file)
+    print(render_findings(spec, grade_claims(spec, base)), file=out, end="")
+    return 0
+
+
+def cmd_report(run_dir: str, out: TextIO | None = None, *, as_json: bool = False) -> int:
+    """``es-bench report``: summary table and (if available) plots + markdown report.
+
+    With ``as_json``, the summary numbers of every configuration as JSON on ``out`` instead
+    (:mod:`es_bench.protocols.results.summary_json`), and nothing written to disk.
+    """
+    out = out or sys.stdout
     _given("RUN_DIR", run_dir)
+    if as_json:
+        from es_bench.protocols.results.summary_json import summary_json
+
+        print(summary_json(run_dir), file=out)
+        return 0
+    from es_bench.protocols.results.terminal import summary_table
+
     print(summary_table(run_dir), file=out)
     return 0 if _write_report(Path(run_dir), out) else 1
+
+
+def cmd_export(
+    run_dir: str, fmt: str, dest: str | None, *, per: str = "eval", out: TextIO | None = None
+) -> int:
+    """``es-bench export``: the results table as CSV or JSON, on ``out`` or into the file ``dest``.
+
+    The store is opened read-only, so a study still running can be exported; ``per`` is
+    ``"eval"`` (one row per evaluation) or ``"run"`` (one row per run).
+    """
+    from es_bench.protocols.results.export import export_table, table_csv, table_json, write_export
+
+    out = out or sys.stdout
+    data = export_table(_given("RUN_DIR", run_dir), per)
+    text = table_csv(data) if fmt == "csv" else table_json(data)
+    if dest is None:
+        out.write(text)
+        return 0
+    path = write_export(dest, text, run_dir)
+    what = "run" if per == "run" else "evaluation"
+    print(f"export: {path} ({len(data.rows)} rows, one per {what})", file=out)
+    return 0
 
 
 def cmd_leaderboard(run_dirs: list[str], out_dir: str, out: TextIO | None = None) -> int:
@@ -202,4 +256,16 @@ def cmd_backup(run_dir: str, dest: str, out: TextIO | None = None) -> int:
         f"backup: {path} ({len(runs)} runs, {finished} finished); read it with `es-bench report {path}`",
         file=out,
     )
+    return 0
+
+
+def cmd_importance(
+    run_dir: str, entry: str | None, objective: str, fraction: float, out: TextIO | None = None
+) -> int:
+    """``es-bench importance``: each entry's grid or search keys ranked by fANOVA, read-only."""
+    from es_bench.protocols.results.importance import importance, importance_text
+
+    out = out or sys.stdout
+    report = importance(_given("RUN_DIR", run_dir), entry=entry, objective=objective, fraction=fraction)
+    print(importance_text(report), file=out)
     return 0

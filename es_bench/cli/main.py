@@ -16,6 +16,7 @@ import os
 import sqlite3
 import sys
 
+import es_bench
 from es_bench.errors import EsBenchError
 
 EXIT_OK = 0
@@ -47,6 +48,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="es-bench",
         description="Evolution Strategies vs DQN/PPO: run protocols, validate them, report.",
     )
+    parser.add_argument("--version", action="version", version=f"es-bench {es_bench.__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = sub.add_parser("run", help="run (or resume) a protocol and print the summary")
@@ -71,6 +73,24 @@ def _parser() -> argparse.ArgumentParser:
 
     report = sub.add_parser("report", help="summary, plots and markdown report of a run directory")
     report.add_argument("run_dir", metavar="RUN_DIR", help="an `es-bench run` output directory")
+    report.add_argument("--json", action="store_true",
+                        help="print the summary numbers as JSON (no plots, no markdown report)")
+
+    export = sub.add_parser("export", help="a run directory's results as CSV or JSON (read-only)")
+    export.add_argument("run_dir", metavar="RUN_DIR", help="an `es-bench run` output directory")
+    export_format = export.add_mutually_exclusive_group(required=True)
+    export_format.add_argument("--csv", dest="format", action="store_const", const="csv", help="write CSV")
+    export_format.add_argument("--json", dest="format", action="store_const", const="json",
+                               help="write JSON (a list of records)")
+    export.add_argument("--out", metavar="FILE", help="the file to write (default: stdout)")
+    export.add_argument("--runs", action="store_true",
+                        help="one row per run (final metrics, threshold crossings), not per evaluation")
+
+    claims = sub.add_parser("claims", help="grade a claims file against run directories (findings page)")
+    claims.add_argument("claims_file", metavar="CLAIMS", help="claims YAML (see docs/reports.md)")
+    claims.add_argument("--out", metavar="FILE", help="write the findings page here (default: stdout)")
+    claims.add_argument("--base", metavar="DIR", default=".",
+                        help="the directory run_dir paths are relative to (default: the current one)")
 
     board = sub.add_parser("leaderboard", help="per-env leaderboard tables and plots from run directories")
     board.add_argument("run_dirs", metavar="RUN_DIR", nargs="+", help="`es-bench run` output directories")
@@ -91,6 +111,14 @@ def _parser() -> argparse.ArgumentParser:
     backup = sub.add_parser("backup", help="consistent copy of a run directory's store (SQLite backup API)")
     backup.add_argument("run_dir", metavar="RUN_DIR", help="an `es-bench run` output directory")
     backup.add_argument("file", metavar="FILE", help="the copy to write (a new file, e.g. backup.sqlite)")
+
+    imp = sub.add_parser("importance", help="rank each entry's grid or search keys by fANOVA importance")
+    imp.add_argument("run_dir", metavar="RUN_DIR", help="an `es-bench run` output directory")
+    imp.add_argument("--entry", metavar="NAME", help="only this entry (default: each with a grid or search)")
+    imp.add_argument("--objective", choices=["steps_to_threshold", "final_return"],
+                     default="steps_to_threshold", help="what to rank against (default: steps_to_threshold)")
+    imp.add_argument("--fraction", type=float, default=0.25, metavar="F",
+                     help="the threshold of steps_to_threshold (default 0.25)")
     return parser
 
 
@@ -140,11 +168,17 @@ def _dispatch(args: argparse.Namespace) -> int:
         return commands.cmd_envs()
     if args.command == "leaderboard":
         return commands.cmd_leaderboard(args.run_dirs, args.out)
+    if args.command == "claims":
+        return commands.cmd_claims(args.claims_file, args.out, args.base)
     if args.command == "video":
         return commands.cmd_video(args)
     if args.command == "backup":
         return commands.cmd_backup(args.run_dir, args.file)
-    return commands.cmd_report(args.run_dir)
+    if args.command == "importance":
+        return commands.cmd_importance(args.run_dir, args.entry, args.objective, args.fraction)
+    if args.command == "export":
+        return commands.cmd_export(args.run_dir, args.format, args.out, per="run" if args.runs else "eval")
+    return commands.cmd_report(args.run_dir, as_json=args.json)
 
 
 def main(argv: list[str] | None = None) -> int:

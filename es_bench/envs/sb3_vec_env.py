@@ -30,7 +30,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecEnv
@@ -51,6 +51,7 @@ _MONITOR_METHODS = {
     "get_total_steps": "total_steps",
 }
 _FINAL_KEYS = ("final_obs", "_final_obs", "final_info", "_final_info")
+_TRUNCATED = "TimeLimit.truncated"
 
 
 class NativeVecEnvError(EsBenchError, NotImplementedError):
@@ -106,6 +107,40 @@ def _unbatch_info(info: dict[str, Any], n: int, rows: np.ndarray | None = None) 
     return out
 
 
+def _info_dicts(keys: tuple[str, ...], values: list[list[Any]], n: int) -> list[dict[str, Any]]:
+    """One info dict per sub-env: ``keys`` with sub-env ``i``'s ``values``, then ``TimeLimit.truncated``.
+
+    ``TimeLimit.truncated`` is False here; the caller replaces the dicts of the sub-envs whose
+    episode ended.
+    """
+    if len(keys) == 2:  # FlappyBird-v0's score and frames: a dict display is the fastest build
+        k0, k1 = keys
+        return [{k0: a, k1: b, _TRUNCATED: False} for a, b in zip(*values, strict=True)]
+    if len(keys) == 1:
+        (k0,) = keys
+        return [{k0: a, _TRUNCATED: False} for a in values[0]]
+    if not keys:
+        return [{_TRUNCATED: False} for _ in range(n)]
+    return [{**dict(zip(keys, row, strict=True)), _TRUNCATED: False} for row in zip(*values, strict=True)]
+
+
+def _value_dicts(keys: tuple[str, ...], values: list[list[Any]], n: int) -> list[dict[str, Any]]:
+    """One dict per row: ``keys`` with row ``i``'s ``values`` (``n`` rows)."""
+    if len(keys) == 2:
+        k0, k1 = keys
+        return [{k0: a, k1: b} for a, b in zip(*values, strict=True)]
+    if not keys:
+        return [{} for _ in range(n)]
+    return [dict(zip(keys, row, strict=True)) for row in zip(*values, strict=True)]
+
+
+def _discrete_range(space: spaces.Space) -> tuple[int, int] | None:
+    """The actions of a ``Discrete`` space, ``range(low, stop)`` as ``(low, stop)``; None for others."""
+    if isinstance(space, spaces.Discrete):
+        return int(space.start), int(space.start) + int(space.n)
+    return None
+
+
 #: Whether this Python's ``sum`` of floats is compensated (Neumaier, CPython >= 3.12) or plain.
 COMPENSATED_SUM: bool = sum([1.0, 1e100, 1.0, -1e100]) == 2.0
 
@@ -127,7 +162,13 @@ class EpisodeSums:
         self.compensated = compensated
         self.total = np.zeros(n, dtype=np.float64)
         self.compensation = np.zeros(n, dtype=np.float64)
-        self.length = np.zeros(n, dtype=np.int64)
+        self.steps = 0  # rewards added so far; an episode's length is steps - its start
+        self.start = np.zeros(n, dtype=np.int64)
+
+    @property
+    def length(self) -> np.ndarray:
+        """The number of rewards in each episode so far."""
+        return self.steps - self.start
 
     def add(self, x: np.ndarray) -> None:
         """Add one reward to every episode."""
@@ -138,7 +179,7 @@ class EpisodeSums:
             self.total = t
         else:
             self.total += x
-        self.length += 1
+        self.steps += 1
 
     def take(self, rows: np.ndarray) -> tuple[list[float], list[int]]:
         """The returns and lengths of the episodes ``rows``, which start over at zero."""
@@ -147,16 +188,16 @@ class EpisodeSums:
             c = self.compensation[rows]
             total = np.where((c != 0) & np.isfinite(c), total + c, total)
             self.compensation[rows] = 0.0
-        lengths = self.length[rows].tolist()
+        lengths = (self.steps - self.start[rows]).tolist()
         self.total[rows] = 0.0
-        self.length[rows] = 0
+        self.start[rows] = self.steps
         return total.tolist(), lengths
 
     def clear(self) -> None:
         """Start every episode over."""
         self.total[:] = 0.0
         self.compensation[:] = 0.0
-        self.length[:] = 0
+        self.start[:] = self.steps
 
 
 class NativeVecEnv(VecEnv):
@@ -167,6 +208,11 @@ class NativeVecEnv(VecEnv):
     and its step info (e.g. Flappy's ``score``) to the returned info, as SB3's ``DummyVecEnv``
     does; the info of the reset goes to ``reset_infos``. The Monitor's episode returns are kept by
     :class:`EpisodeSums`, bit for bit the Monitor's ``sum`` of the same rewards.
+
+    A vector env with a ``step_arrays(actions)`` method (``FlappyBirdVectorEnv``) is stepped with
+    it: the step comes as plain arrays (see :meth:`_step_wait_arrays`) and the adapter builds the
+    SB3 infos from them directly, skipping Gymnasium's batched info dicts; any other vector env
+    is stepped with ``step``. Both give the same returns.
 
     ``get_attr`` reads the spaces (the single-env ones), ``render_mode``, the Monitor records
     (``episode_returns``, ``episode_lengths``, ``episode_times``, ``total_steps``, ``t_start``)
@@ -260,14 +306,49 @@ class NativeVecEnv(VecEnv):
         self._obs_dtype = obs_space.dtype
         self._actions: np.ndarray | None = None
         self._wrappers: tuple[type, ...] | None = None
+        # a vector env that gives its same-step-autoreset steps as arrays (see step_wait)
+        step_arrays = getattr(venv, "step_arrays", None)
+        self._step_arrays = None if isinstance(venv, VectorWrapper) else step_arrays
+        self._discrete = _discrete_range(action_space)
         # the Monitor of each sub-env
         self.t_start = time.time()
         self._sums = EpisodeSums(n_envs)
-        self._total_steps = np.zeros(n_envs, dtype=np.int64)
-        self.episode_returns: list[list[float]] = [[] for _ in range(n_envs)]
-        self.episode_lengths: list[list[int]] = [[] for _ in range(n_envs)]
-        self.episode_times: list[list[float]] = [[] for _ in range(n_envs)]
+        self._total_steps = 0  # every sub-env has taken as many steps
+        # per sub-env Monitor records, filled from the log of ended episodes when read
+        self._records: tuple[list[list[float]], list[list[int]], list[list[float]]] = (
+            [[] for _ in range(n_envs)],
+            [[] for _ in range(n_envs)],
+            [[] for _ in range(n_envs)],
+        )
+        self._episode_log: list[tuple[list[int], list[float], list[int], float]] = []
         self.closed = False
+
+    # ---------------------------------------------------------------- the Monitor records
+    def _monitor_records(self) -> tuple[list[list[float]], list[list[int]], list[list[float]]]:
+        """The returns, lengths and end times of every sub-env's finished episodes."""
+        returns, lengths, times = self._records
+        for rows, rets, lens, elapsed in self._episode_log:
+            for i, r, n in zip(rows, rets, lens, strict=True):
+                returns[i].append(r)
+                lengths[i].append(n)
+                times[i].append(elapsed)
+        self._episode_log.clear()
+        return self._records
+
+    @property
+    def episode_returns(self) -> list[list[float]]:
+        """Each sub-env's episode returns, as its Monitor's ``episode_returns``."""
+        return self._monitor_records()[0]
+
+    @property
+    def episode_lengths(self) -> list[list[int]]:
+        """Each sub-env's episode lengths, as its Monitor's ``episode_lengths``."""
+        return self._monitor_records()[1]
+
+    @property
+    def episode_times(self) -> list[list[float]]:
+        """Each sub-env's episode end times (seconds since ``t_start``), as the Monitor's."""
+        return self._monitor_records()[2]
 
     # ---------------------------------------------------------------- the VecEnv API
     def reset(self) -> np.ndarray:
@@ -307,6 +388,8 @@ class NativeVecEnv(VecEnv):
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async(actions); call step(actions)")
         actions, self._actions = self._check_actions(self._actions), None
+        if self._step_arrays is not None:
+            return self._step_wait_arrays(actions)
         obs, reward, terminated, truncated, info = self.venv.step(actions)
         terminated = np.asarray(terminated, dtype=bool)
         truncated = np.asarray(truncated, dtype=bool)
@@ -316,7 +399,7 @@ class NativeVecEnv(VecEnv):
         self._total_steps += 1
         infos = _unbatch_info(info, self.num_envs)
         for d, t in zip(infos, (truncated & ~terminated).tolist(), strict=True):
-            d["TimeLimit.truncated"] = t
+            d[_TRUNCATED] = t
         ended = np.flatnonzero(dones)
         if len(ended):  # same-step autoreset: infos[i] is the reset's, the step's is in final_info
             finals = _unbatch_info(info.get("final_info", {}), self.num_envs, ended)
@@ -324,18 +407,61 @@ class NativeVecEnv(VecEnv):
             returns, lengths = self._sums.take(ended)
             elapsed = time.time() - self.t_start
             t_episode = round(elapsed, 6)
-            for k, i in enumerate(ended.tolist()):
+            rows = ended.tolist()
+            for k, i in enumerate(rows):
                 reset_info = infos[i]
                 step_info = finals[k]
                 step_info["episode"] = {"r": round(returns[k], 6), "l": lengths[k], "t": t_episode}
-                step_info["TimeLimit.truncated"] = reset_info.pop("TimeLimit.truncated")
+                step_info[_TRUNCATED] = reset_info.pop(_TRUNCATED)
                 step_info["terminal_observation"] = final_obs[k]
                 infos[i] = step_info
                 self.reset_infos[i] = reset_info
-                self.episode_returns[i].append(returns[k])
-                self.episode_lengths[i].append(lengths[k])
-                self.episode_times[i].append(elapsed)
+            self._episode_log.append((rows, returns, lengths, elapsed))
         return np.array(obs, dtype=self._obs_dtype), reward.astype(np.float32), dones, infos
+
+    def _step_wait_arrays(self, actions: np.ndarray) -> VecEnvStepReturn:
+        """``step_wait`` on a vector env's ``step_arrays``: the same returns, fewer NumPy calls.
+
+        ``step_arrays`` (e.g. ``FlappyBirdVectorEnv.step_arrays``) gives the step as new arrays:
+        ``obs``, ``reward``, ``terminated``, ``truncated``, ``done``, ``info`` (one 1-D numeric
+        array per key, every sub-env, after the autoresets), ``ended`` (the sub-envs reset),
+        ``final_obs`` and ``final_info`` (their last observations and infos, rows of ``ended``).
+        """
+        r = self._step_arrays(actions)
+        reward = r.reward
+        self._sums.add(reward)
+        self._total_steps += 1
+        keys = tuple(r.info)
+        infos = _info_dicts(keys, [v.tolist() for v in r.info.values()], self.num_envs)
+        if len(r.ended):
+            self._end_episodes(r, keys, infos)
+        obs = r.obs if r.obs.dtype == self._obs_dtype else r.obs.astype(self._obs_dtype)
+        return obs, reward.astype(np.float32), r.done, infos
+
+    def _end_episodes(self, r: Any, keys: tuple[str, ...], infos: list[dict[str, Any]]) -> None:
+        """Put the step infos of the episodes that ended into ``infos``, as Monitor and DummyVecEnv do."""
+        ended = r.ended
+        final_obs = r.final_obs
+        if final_obs.dtype != self._obs_dtype:
+            final_obs = final_obs.astype(self._obs_dtype)
+        rows = ended.tolist()
+        finals = _value_dicts(keys, [r.final_info[key].tolist() for key in keys], len(rows))
+        truncations = (r.truncated > r.terminated)[ended].tolist()  # truncated and not terminated
+        returns, lengths = self._sums.take(ended)
+        elapsed = time.time() - self.t_start
+        t_episode = round(elapsed, 6)
+        reset_infos = self.reset_infos
+        for i, step_info, ret, length, truncation, last_obs in zip(
+            rows, finals, returns, lengths, truncations, final_obs, strict=True
+        ):
+            reset_info = infos[i]
+            del reset_info[_TRUNCATED]
+            step_info["episode"] = {"r": round(ret, 6), "l": length, "t": t_episode}
+            step_info[_TRUNCATED] = truncation
+            step_info["terminal_observation"] = last_obs
+            infos[i] = step_info
+            reset_infos[i] = reset_info
+        self._episode_log.append((rows, returns, lengths, elapsed))
 
     def close(self) -> None:
         """Close the vector env."""
@@ -354,7 +480,7 @@ class NativeVecEnv(VecEnv):
             if attr_name == "t_start":
                 return [self.t_start for _ in which]
             if attr_name == "total_steps":
-                return [int(self._total_steps[i]) for i in which]
+                return [self._total_steps for _ in which]
             return [getattr(self, attr_name)[i] for i in which]
         if attr_name.startswith("_") or not hasattr(self.venv, attr_name):
             raise AttributeError(
@@ -424,12 +550,12 @@ class NativeVecEnv(VecEnv):
             if actions.size != int(np.prod(shape)):
                 raise ValueError(f"actions must have shape {shape}, got {actions.shape}")
             actions = actions.reshape(shape)
-        if isinstance(space, spaces.Discrete):
-            low = int(space.start)
-            if ((actions < low) | (actions >= low + int(space.n))).any():
+        if self._discrete is not None:
+            low, stop = self._discrete
+            if actions.min() < low or actions.max() >= stop:
                 raise ValueError(
                     f"invalid actions {actions.tolist()}; {self.env_id} actions are "
-                    f"integers in [{low}, {low + int(space.n) - 1}]"
+                    f"integers in [{low}, {stop - 1}]"
                 )
         return actions
 

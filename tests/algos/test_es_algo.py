@@ -21,6 +21,7 @@ from torch import nn
 
 import es_bench
 from es_bench.algos import ESAlgo, MlpPolicy
+from es_bench.algos.callbacks import per_generation
 from es_bench.errors import ConfigError
 
 
@@ -46,6 +47,8 @@ def mean_return(model: ESAlgo, env_id: str, seeds: range) -> float:
 
 
 class StopAfter(BaseCallback):
+    es_bench_per_generation = True  # on_step once per generation, after the update
+
     def __init__(self, generations: int):
         super().__init__()
         self.generations = generations
@@ -108,14 +111,15 @@ def test_episode_based_sb3_callbacks_see_the_generation_episodes():
     model = ESAlgo("MlpPolicy", "CartPole-v1", population_size=8, episodes_per_candidate=2,
                    seed=0, backend="serial")
     model.learn(10**9, callback=StopTrainingOnMaxEpisodes(max_episodes=40))
-    assert model._n_updates == 3  # 16 episodes per generation: stops once 40 are done
+    # 16 episodes per generation, counted as they end: the 40th ends in generation 3, discarded
+    assert model._n_updates == 2
 
 
 def test_eval_callback_with_reward_threshold_stops_training(tmp_path):
     model = ESAlgo("MlpPolicy", "CartPole-v1", population_size=16, sigma=0.1, learning_rate=0.05,
                    seed=0, backend="serial")
     stop = StopTrainingOnRewardThreshold(reward_threshold=150, verbose=0)
-    eval_cb = EvalCallback(Monitor(gym.make("CartPole-v1")), callback_on_new_best=stop, eval_freq=2,
+    eval_cb = EvalCallback(Monitor(gym.make("CartPole-v1")), callback_on_new_best=stop, eval_freq=200,
                            n_eval_episodes=3, best_model_save_path=str(tmp_path), verbose=0)
     model.learn(2_000_000, callback=eval_cb)
     assert eval_cb.best_mean_reward >= 150
@@ -145,7 +149,7 @@ def test_save_load_resume_is_bit_for_bit(tmp_path):
 def test_checkpoint_saved_during_learn_resumes_exactly(tmp_path):
     full = paper_flappy(seed=4, learning_rate=lambda p: 0.01 * p)
     budget = 20_000
-    full.learn(budget, callback=CheckpointCallback(save_freq=3, save_path=str(tmp_path)))
+    full.learn(budget, callback=per_generation(CheckpointCallback(save_freq=3, save_path=str(tmp_path))))
     ckpts = sorted(tmp_path.glob("rl_model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[2]))
     assert ckpts
     resumed = ESAlgo.load(ckpts[0], env="FlappyBird-v0")

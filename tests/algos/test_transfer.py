@@ -144,7 +144,7 @@ def _normalized(vec_normalize: VecNormalize | None, obs: np.ndarray) -> np.ndarr
 
 def _es_outputs(es: ESAlgo, obs: np.ndarray) -> th.Tensor:
     with th.no_grad():
-        return es.policy(es.policy.obs_to_tensor(es.normalize_obs(obs))[0])
+        return es.policy(es.policy.obs_to_tensor(obs)[0])  # the ES policy normalises raw obs itself
 
 
 def _state(model: DQN | PPO) -> dict[str, th.Tensor]:

@@ -169,3 +169,65 @@ def test_step_before_reset_is_an_error():
     venv = gym.make_vec("FlappyBird-v0", num_envs=2)
     with pytest.raises(RuntimeError, match="reset"):
         venv.step(np.zeros(2, np.int64))
+
+
+@pytest.mark.parametrize("policy", ["random", "pipe_seeking"])
+def test_scalar_and_vector_agree_across_gap_buffer_refills(policy):
+    """One block of gaps per refill: new episodes (random) and recycled pipes (pipe seeking) refill."""
+    n, steps = 6, 2500
+    kwargs = {"normalize_obs": False, "max_episode_steps": 400}
+    venv = FlappyBirdVectorEnv(num_envs=n, autoreset_mode="SameStep", **kwargs)
+    venv.engine = FlappyEngine(n, gap_blocks=1)
+    refills = []
+    refill = venv.engine._refill
+    venv.engine._refill = lambda i: (refills.append(i), refill(i))
+    envs = [gym.make("FlappyBird-v0", **kwargs) for _ in range(n)]
+    vobs, _ = venv.reset(seed=3)
+    for i, env in enumerate(envs):
+        assert np.array_equal(vobs[i], env.reset(seed=3 + i)[0])
+    rng = np.random.default_rng(2)
+    for t in range(steps):
+        if policy == "random":
+            actions = (rng.random(n) < 0.3).astype(np.int64)
+        else:
+            actions = _pipe_seeking_actions(vobs, rng)
+        vobs, vrew, vterm, vtrunc, info = venv.step(actions)
+        for i, env in enumerate(envs):
+            obs, rew, term, trunc, _ = env.step(int(actions[i]))
+            assert (vrew[i], vterm[i], vtrunc[i]) == (rew, term, trunc), (t, i)
+            if term or trunc:
+                assert np.array_equal(info["final_obs"][i], obs), (t, i)
+                obs, _ = env.reset()
+            assert np.array_equal(vobs[i], obs), (t, i)
+    assert len(refills) >= 2 * n  # the first fill of each bird, then at least as many refills
+
+
+def test_step_arrays_is_step_in_same_step_mode():
+    """step_arrays (the SB3 adapter's step) and step give the same game and the same values."""
+    a = FlappyBirdVectorEnv(num_envs=16, autoreset_mode="SameStep", max_episode_steps=30)
+    b = FlappyBirdVectorEnv(num_envs=16, autoreset_mode="SameStep", max_episode_steps=30)
+    a.reset(seed=4)
+    b.reset(seed=4)
+    rng = np.random.default_rng(0)
+    ended = 0
+    for t in range(300):
+        actions = (rng.random(16) < 0.2).astype(np.int64)
+        r = a.step_arrays(actions)
+        obs, rew, term, trunc, info = b.step(actions)
+        assert np.array_equal(r.obs, obs) and r.obs.dtype == np.float32, t
+        assert np.array_equal(r.reward, rew) and np.array_equal(r.terminated, term), t
+        assert np.array_equal(r.truncated, trunc) and np.array_equal(r.done, term | trunc), t
+        assert np.array_equal(r.ended, np.flatnonzero(term | trunc)), t
+        for key in ("score", "frames"):
+            assert np.array_equal(r.info[key], info[key]), t
+        if len(r.ended):
+            ended += len(r.ended)
+            assert np.array_equal(r.final_obs, info["final_obs"][r.ended]), t
+            assert info["_final_obs"].tolist() == (term | trunc).tolist()
+            for key in ("score", "frames"):
+                assert np.array_equal(r.final_info[key], info["final_info"][key][r.ended]), t
+        else:
+            assert "final_obs" not in info and r.final_obs.shape == (0, 8)
+    assert ended > 100
+    with pytest.raises(RuntimeError, match="SameStep"):
+        FlappyBirdVectorEnv(num_envs=2).step_arrays(np.zeros(2, np.int64))

@@ -70,13 +70,20 @@ def _assert_same_rollout(
     seed: int,
     env_kwargs: dict[str, Any] | None = None,
     policy: Policy = _random_policy,
+    generic: bool = False,
 ) -> tuple[dict[str, int], NativeVecEnv]:
     """Step the adapter and make_vec_env side by side; everything equal.
+
+    Args:
+        generic: Step the adapter on the vector env's Gymnasium ``step`` (its path for vector
+            envs without ``step_arrays``).
 
     Returns:
         What the rollout covered (episodes, truncations, pipes passed) and the (closed) adapter.
     """
     native = make_sb3_vec_env(FLAPPY, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
+    if generic:
+        native._step_arrays = None
     dummy = make_vec_env(FLAPPY, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
     assert isinstance(native, NativeVecEnv)
     rng = np.random.default_rng(seed)
@@ -114,6 +121,16 @@ def _assert_same_rollout(
 def test_equals_make_vec_env_with_a_random_policy(n_envs, steps):
     seen, _ = _assert_same_rollout(n_envs, steps, seed=11 * n_envs)
     assert seen["episodes"] > steps * n_envs / 30  # short random episodes: many autoresets
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{}, {"normalize_obs": False, "reward_scheme": "original", "max_episode_steps": 40}]
+)
+def test_equals_make_vec_env_without_step_arrays(kwargs):
+    """The adapter's path for native vector envs that give only Gymnasium's ``step``."""
+    policy = _pipe_seeking_policy if kwargs else _random_policy
+    seen, native = _assert_same_rollout(8, 600, 9, kwargs, policy, generic=True)
+    assert native._step_arrays is None and seen["episodes"] > 40
 
 
 def test_equals_make_vec_env_on_long_episodes_with_pipes_and_truncations():

@@ -10,6 +10,7 @@ from __future__ import annotations
 import sys
 
 import support.faulty_envs  # noqa: F401  (registers es_bench_test/FaultyCartPole-v0)
+from support import full_disk  # noqa: F401  (a full disk mid-run, with ES_BENCH_TEST_FULL_DISK=1)
 
 from es_bench.cli import main
 

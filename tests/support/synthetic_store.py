@@ -199,3 +199,52 @@ def build(
         store.fail_run(failed.run_id, attempt, "RuntimeError: boom\nTraceback...")
         store.end_session(session)
     return run_dir
+
+
+#: One run of :func:`build_configurations`: entry, algo, grid index, grid point, seed, final
+#: return, env steps to the 25% threshold (None: censored at BUDGET_STEPS), extra config keys.
+ConfigRun = tuple[str, str, int, dict, int, float, "int | None", dict]
+BUDGET_STEPS = 10_000
+
+
+def build_configurations(run_dir: Path, algorithms: Mapping[str, dict], runs: list[ConfigRun]) -> Path:
+    """A store whose runs have chosen objectives: two evaluations each (0 and BUDGET_STEPS steps).
+
+    Each run reaches the 25% threshold (return 5) at the steps given, or never (None, censored
+    at the budget); its final return is given. ``algorithms`` is the stored protocol's
+    ``algorithms`` section (where ``es-bench importance`` reads a search's space).
+    """
+    protocol = {**json.loads(json.dumps(PROTOCOL)), "algorithms": dict(algorithms)}
+    protocol["threshold"] = {"fractions": [0.25], "reference": {"random": 0.0, "optimal": 20.0}}
+    with Store(run_dir, create=True) as store:
+        store.init_protocol(
+            name="configurations",
+            protocol_hash="0" * 64,
+            yaml_text="# synthetic\n",
+            resolved=protocol,
+            source_path="configurations.yaml",
+        )
+        session = store.begin_session(COMMAND, PROVENANCE)
+        records = []
+        for entry, algo, gi, gp, seed, final, steps, extra in runs:
+            cfg = {"entry": entry, "grid": gp, "seed": seed, "env": {"id": "FlappyBird-v0"}, **extra}
+            rid = hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:12]
+            record = RunRecord(rid, f"{entry} seed={seed}", entry, algo, seed, gi, gp, None, cfg)
+            records.append((record, final, steps))
+        store.register_runs([r for r, _, _ in records])
+        for rec, final, steps in records:
+            attempt = store.claim_run(rec.run_id, session)
+            for i, (t, ret) in enumerate(((0, 0.0), (BUDGET_STEPS, final))):
+                s = t / 1000
+                point = CurvePoint(rec.run_id, i, "train", t, s, s, s, ret, 0.0, 1, 10.0, (ret,))
+                store.add_eval(rec.run_id, attempt, point)
+            reached = steps is not None
+            at = steps if reached else BUDGET_STEPS
+            index = 1 if reached else None
+            threshold = ThresholdRecord(rec.run_id, 0.25, 5.0, reached, at / 1000, at, at / 1000, index)
+            half = final / 2
+            totals = (BUDGET_STEPS, 10.0, 10.0, 10.0, 0, 0.0, half, half, 2, "timesteps")
+            metrics = FinalMetrics(rec.run_id, final, 0.0, *totals)
+            store.finish_run(rec.run_id, attempt, metrics, [threshold])
+        store.end_session(session)
+    return run_dir

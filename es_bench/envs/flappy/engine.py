@@ -79,8 +79,7 @@ class FlappyEngine:
         self._pipe_adds = bool(np.array_equal(self._reward[self._scored:],
                                               self._reward[: self._scored] + 1.0))
         self._yb = np.full(n, T.START_Y, dtype=np.int64)
-        _, vel, thrust, flapped = BIRD_START
-        self._start_code = int(state_code(np.array([vel]), np.array([thrust]), np.array([flapped]))[0])
+        self._start_code = _START_CODE
         self._code = np.full(n, self._start_code, dtype=np.intp)
         self._xb = np.tile(np.asarray(T.INITIAL_CODES, dtype=np.int64), (n, 1))
         self.pipe_gap_top = np.zeros((n, C.N_PIPES), dtype=np.int64)
@@ -91,6 +90,13 @@ class FlappyEngine:
         self.gap_blocks = int(gap_blocks)
         self._gap_buffer = np.zeros((n, C.GAP_BUFFER * self.gap_blocks), dtype=np.int16)
         self._gap_next = np.zeros(n, dtype=np.int64)
+        # where a new episode takes its 3 gaps from, for every value of _gap_next: there, or at
+        # the next block when fewer than 3 are left in this one (the scalar engine's rule)
+        width = self._gap_buffer.shape[1]
+        pos = np.arange(width + 1)
+        block_end = (pos // C.GAP_BUFFER + 1) * C.GAP_BUFFER
+        self._start_gap_pos = np.where(pos + C.N_PIPES > block_end, block_end, pos)
+        self._initial_codes = np.asarray(T.INITIAL_CODES, dtype=np.int64)
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._rows3 = np.arange(n) * C.N_PIPES
         self._next_pipe = np.zeros(n, dtype=np.intp)  # index of the next pipe (cyclic order)
@@ -166,7 +172,7 @@ class FlappyEngine:
             return
         self._yb[idx] = T.START_Y
         self._code[idx] = self._start_code  # velocity 0, a flap armed: PLE starts with a flap
-        self._xb[idx] = T.INITIAL_CODES
+        self._xb[idx] = self._initial_codes
         self._next_pipe[idx] = 0
         self.pipe_gap_top[idx] = self._take_start_gaps(idx)
         self.alive[idx] = True
@@ -182,11 +188,10 @@ class FlappyEngine:
 
     def _take_start_gaps(self, idx: np.ndarray) -> np.ndarray:
         """The 3 gaps of a new episode; a block with fewer than 3 left is skipped."""
-        pos = self._gap_next[idx]
-        block_end = (pos // C.GAP_BUFFER + 1) * C.GAP_BUFFER
-        pos = np.where(pos + C.N_PIPES > block_end, block_end, pos)
-        short = pos + C.N_PIPES > self._gap_buffer.shape[1]
-        if short.any():  # rare: once every gap_blocks * GAP_BUFFER gaps per bird
+        pos = self._start_gap_pos[self._gap_next[idx]]
+        last = self._gap_buffer.shape[1] - C.N_PIPES  # the last start with 3 gaps in the buffer
+        if pos.max() > last:  # rare: once every gap_blocks * GAP_BUFFER gaps per bird
+            short = pos > last
             for i in idx[short]:
                 self._refill(int(i))
             pos[short] = 0
@@ -195,11 +200,11 @@ class FlappyEngine:
         return gaps
 
     def _take_gaps(self, idx: np.ndarray) -> np.ndarray:
-        exhausted = self._gap_next[idx] >= self._gap_buffer.shape[1]
-        if exhausted.any():
-            for i in idx[exhausted]:
-                self._refill(int(i))
         pos = self._gap_next[idx]
+        if pos.max() >= self._gap_buffer.shape[1]:  # rare: a bird used up its buffer of gaps
+            for i in idx[pos >= self._gap_buffer.shape[1]]:
+                self._refill(int(i))
+            pos = self._gap_next[idx]
         self._gap_next[idx] = pos + 1
         return self._gap_buffer[idx, pos]
 
@@ -271,9 +276,12 @@ class FlappyEngine:
         if recycle.any():
             rows = np.flatnonzero(recycle)
             at = prev_flat[rows]
-            start = flat[at] + T.CODE_STEP * played[rows]  # its code at the start of the step
-            first = np.maximum((start - T.RECYCLE_BELOW_CODE) // T.CODE_STEP + 1, 0)  # recycled at
-            flat[at] = T.RECYCLE_CODE - T.CODE_STEP * (played[rows] - first)  # moved after recycling
+            # its code at the start of the step was flat[at] + CODE_STEP * played; it is recycled at
+            # frame first = max((start - RECYCLE_BELOW_CODE) // CODE_STEP + 1, 0) and then moves
+            # played - first frames, which is min((RECYCLE_BELOW_CODE - 1 - flat[at]) // CODE_STEP,
+            # played) (the same integers, in fewer NumPy calls)
+            moved = np.minimum((T.RECYCLE_BELOW_CODE - 1 - flat[at]) // T.CODE_STEP, played[rows])
+            flat[at] = T.RECYCLE_CODE - T.CODE_STEP * moved
             self.pipe_gap_top.ravel()[at] = self._take_gaps(rows)
         # the next pipe is the first, in cyclic order, whose right edge is ahead of the bird
         passed = flat[next_flat] <= T.PASSED_MAX_CODE
@@ -320,16 +328,28 @@ class FlappyEngine:
         out[:, 0] = lut.y[self._yb]
         out[:, 1] = lut.vel[self._code]
         out[:, 2] = lut.dist[xb[n1]]
-        g1, g2 = gap[n1], gap[n2]
-        out[:, 3] = lut.top[g1]
-        out[:, 4] = lut.bottom[g1]
+        out[:, 3:5] = lut.gap[gap[n1]]
         out[:, 5] = lut.dist[xb[n2]]
-        out[:, 6] = lut.top[g2]
-        out[:, 7] = lut.bottom[g2]
+        out[:, 6:8] = lut.gap[gap[n2]]
         return out
+
+    def observe_new_episodes(self, obs: np.ndarray, idx: np.ndarray, normalize: bool) -> None:
+        """Write the observations of the sub-envs ``idx``, just :meth:`reset`, into rows of ``obs``.
+
+        The same values :meth:`observation` gives them, with fewer NumPy calls: a new episode's
+        bird and first two pipes are at their start, only the gaps differ.
+        """
+        lut = _feature_tables(normalize)
+        gaps = self.pipe_gap_top[idx]
+        rows = np.empty((len(idx), N_FEATURES), dtype=np.float32)
+        rows[:] = lut.start
+        rows[:, 3:5] = lut.gap[gaps[:, 0]]
+        rows[:, 6:8] = lut.gap[gaps[:, 1]]
+        obs[idx] = rows
 
 
 _VEL_OF_CODE = T.vel_of_code()
+_START_CODE = int(state_code(*(np.array([v]) for v in BIRD_START[1:]))[0])  # a new bird's state code
 
 
 @dataclass(frozen=True)
@@ -339,6 +359,8 @@ class _FeatureTables:
     dist: np.ndarray  # pipe code -> features 2 and 5
     top: np.ndarray  # gap top -> features 3 and 6
     bottom: np.ndarray  # gap top -> features 4 and 7
+    gap: np.ndarray  # gap top -> features (3, 4) and (6, 7), shape (n, 2)
+    start: np.ndarray  # features 0, 1, 2 and 5 of a new episode (the others are 0)
 
 
 @lru_cache(maxsize=2)
@@ -354,6 +376,12 @@ def _feature_tables(normalize: bool) -> _FeatureTables:
     raw[: tops.size, 3] = raw[: tops.size, 6] = tops
     raw[: tops.size, 4] = raw[: tops.size, 7] = tops + C.PIPE_GAP
     table = (normalize_features(raw) if normalize else raw).astype(np.float32)
+    dist = table[: T.X_CODES, 2].copy()
+    start = np.zeros(N_FEATURES, dtype=np.float32)
+    start[0] = table[T.START_Y, 0]
+    start[1] = table[_START_CODE, 1]
+    start[2], start[5] = dist[T.INITIAL_CODES[0]], dist[T.INITIAL_CODES[1]]
     return _FeatureTables(y=table[: T.ROW, 0].copy(), vel=table[: T.N_CODES, 1].copy(),
-                          dist=table[: T.X_CODES, 2].copy(), top=table[: tops.size, 3].copy(),
-                          bottom=table[: tops.size, 4].copy())
+                          dist=dist, top=table[: tops.size, 3].copy(),
+                          bottom=table[: tops.size, 4].copy(),
+                          gap=np.ascontiguousarray(table[: tops.size, 3:5]), start=start)

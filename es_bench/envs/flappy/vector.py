@@ -12,7 +12,7 @@ the scalar env renders in the same state (tests/envs/test_rendering.py compares 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -33,6 +33,36 @@ from es_bench.envs.flappy.options import (
 from es_bench.envs.flappy.render import FlappyRenderer
 from es_bench.envs.flappy.tables import MAX_VECTOR_FRAME_SKIP
 from es_bench.errors import bad_value
+
+_NO_ROWS = np.zeros(0, dtype=np.int64)
+_NO_ROWS.flags.writeable = False
+
+
+class SameStepArrays(NamedTuple):
+    """One ``step`` of every sub-env with same-step autoreset, as arrays (``step_arrays``).
+
+    Attributes:
+        obs: float32 ``(num_envs, 8)``, after the autoresets (a new episode's first observation
+            where one ended).
+        reward: float64 ``(num_envs,)``.
+        terminated: bool ``(num_envs,)``.
+        truncated: bool ``(num_envs,)``.
+        done: ``terminated | truncated``.
+        info: ``score`` and ``frames`` of every sub-env after the autoresets, int64 arrays.
+        ended: The sub-envs whose episode ended (and restarted), ascending int64 indices.
+        final_obs: Their last observations, shape ``(len(ended), 8)``.
+        final_info: Their ``score`` and ``frames`` at the end of the episode.
+    """
+
+    obs: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    done: np.ndarray
+    info: dict[str, np.ndarray]
+    ended: np.ndarray
+    final_obs: np.ndarray
+    final_info: dict[str, np.ndarray]
 
 
 class FlappyBirdVectorEnv(VectorEnv):
@@ -162,11 +192,9 @@ class FlappyBirdVectorEnv(VectorEnv):
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every sub-env with ``actions`` (shape ``(num_envs,)``, values 0 or 1)."""
-        if self._rngs[0] is None:
-            raise RuntimeError("step() called before reset(); call reset() first")
-        actions = np.asarray(actions)
-        if actions.shape != (self.num_envs,):
-            raise ValueError(f"actions must have shape ({self.num_envs},), got {actions.shape}")
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            return self._same_step_tuple(self.step_arrays(actions))
+        actions = self._check_step(actions)
         restarting = self._needs_reset
         flap = actions == 1
         self._steps += 1
@@ -183,22 +211,83 @@ class FlappyBirdVectorEnv(VectorEnv):
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._needs_reset = done
-            return self._obs(), reward, terminated, truncated, self._info()
-        if self.autoreset_mode == AutoresetMode.DISABLED:
-            # the episode is over; stepping it again is the caller's error, but keep it inert
+        else:  # DISABLED: the episode is over; stepping it again is the caller's error, keep it inert
             self.engine.alive &= ~done
-            return self._obs(), reward, terminated, truncated, self._info()
-        # SAME_STEP
-        obs, info = self._obs(), self._info()
-        if done.any():
-            info["final_obs"] = np.where(done[:, None], obs, 0.0).astype(np.float32)
-            info["_final_obs"] = done.copy()
-            info["final_info"] = {k: v.copy() for k, v in info.items() if not k.startswith("final")}
-            info["_final_info"] = done.copy()
-            self._autoreset(np.flatnonzero(done))
-            obs, fresh = self._obs(), self._info()
-            info.update({k: fresh[k] for k in ("score", "frames")})
-        return obs, reward, terminated, truncated, info
+        return self._obs(), reward, terminated, truncated, self._info()
+
+    def step_arrays(self, actions: Any) -> SameStepArrays:
+        """One same-step-autoreset ``step`` as plain arrays, without Gymnasium's info dicts.
+
+        What ``step`` returns in ``SAME_STEP`` mode (``step`` is built on it), for callers that
+        turn the step into their own format (the SB3 adapter, ``es_bench.envs.sb3_vec_env``).
+        Every non-empty array is new and belongs to the caller (the empty ones of a step where
+        no episode ended are shared and read-only).
+
+        Args:
+            actions: Shape ``(num_envs,)``, values 0 or 1.
+
+        Returns:
+            The step's :class:`SameStepArrays`.
+
+        Raises:
+            RuntimeError: If the env autoresets in another mode or was not reset.
+        """
+        if self.autoreset_mode != AutoresetMode.SAME_STEP:
+            raise RuntimeError(f"step_arrays() needs autoreset_mode=SameStep, not {self.autoreset_mode}")
+        actions = self._check_step(actions)
+        e = self.engine
+        self._steps += 1
+        reward, terminated, _ = e.step(actions == 1)
+        if self.max_episode_steps is None:
+            truncated = np.zeros(self.num_envs, dtype=bool)
+            done = terminated
+        else:
+            truncated = self._steps >= self.max_episode_steps  # as TimeLimit: both flags may be set
+            done = terminated | truncated
+        obs = e.observation(self.normalize_obs)
+        if not done.any():
+            return SameStepArrays(obs, reward, terminated, truncated, done,
+                                  {"score": e.score.copy(), "frames": e.frames.copy()},
+                                  _NO_ROWS, obs[:0], {"score": _NO_ROWS, "frames": _NO_ROWS})
+        ended = np.flatnonzero(done)
+        final_obs = obs[ended]
+        final_info = {"score": e.score[ended], "frames": e.frames[ended]}
+        e.reset(ended)  # every sub-env has its generator after the first reset()
+        self._steps[ended] = 0  # (_needs_reset stays False in this mode)
+        e.observe_new_episodes(obs, ended, self.normalize_obs)
+        return SameStepArrays(obs, reward, terminated, truncated, done,
+                              {"score": e.score.copy(), "frames": e.frames.copy()},
+                              ended, final_obs, final_info)
+
+    def _check_step(self, actions: Any) -> np.ndarray:
+        if self._rngs[0] is None:
+            raise RuntimeError("step() called before reset(); call reset() first")
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,):
+            raise ValueError(f"actions must have shape ({self.num_envs},), got {actions.shape}")
+        return actions
+
+    def _same_step_tuple(
+        self, r: SameStepArrays
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """``step``'s return in ``SAME_STEP`` mode, Gymnasium's info (``final_obs``, ``final_info``)."""
+        mask = np.ones(self.num_envs, dtype=bool)
+        info: dict[str, Any] = {"score": r.info["score"], "_score": mask,
+                                "frames": r.info["frames"], "_frames": mask.copy()}
+        if len(r.ended):
+            final_obs = np.zeros_like(r.obs)
+            final_obs[r.ended] = r.final_obs
+            info["final_obs"] = final_obs
+            info["_final_obs"] = r.done.copy()
+            final_info: dict[str, Any] = {}
+            for key in ("score", "frames"):  # the values before the autoresets, of every sub-env
+                before = r.info[key].copy()
+                before[r.ended] = r.final_info[key]
+                final_info[key] = before
+                final_info["_" + key] = mask.copy()
+            info["final_info"] = final_info
+            info["_final_info"] = r.done.copy()
+        return r.obs, r.reward, r.terminated, r.truncated, info
 
     def render(self) -> list[np.ndarray] | None:
         """Draw every sub-env's current state: a list of ``num_envs`` (512, 288, 3) uint8 frames.

@@ -14,6 +14,8 @@ redoes its run. Progress events from the workers come back over each worker's pi
 
 from __future__ import annotations
 
+import os
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,10 +24,13 @@ from es_bench.protocols.execution.faults import FaultSettings
 from es_bench.protocols.execution.ray_executor import RayExecutor
 from es_bench.protocols.execution.single_run import RunOutcome, execute_run
 from es_bench.protocols.execution.threads import set_threads
-from es_bench.protocols.execution.worker_pool import WorkerPool, retry_event, should_retry
+from es_bench.protocols.execution.worker_pool import WorkerPool, record_lost_run, retry_event, should_retry
+from es_bench.protocols.store import store_path
 from es_bench.protocols.study.plan import RunSpec
 
 EventFn = Callable[[dict[str, Any]], None]
+#: The exit code of an ``es-bench run`` stopped by a run that ignored its watchdog (1: runs failed).
+EXIT_STUCK = 1
 
 
 class LocalExecutor:
@@ -33,7 +38,8 @@ class LocalExecutor:
 
     Args:
         jobs: Parallel runs. 1 runs in this process (no start-up cost per run; a hang is
-            broken by the run's watchdog, but a crash of the process ends the session).
+            broken by the run's watchdog, but a crash of the process ends the session, and so
+            does a hang that ignores the watchdog: :func:`give_up_on`).
         threads_per_run: torch threads per run.
         faults: Timeouts, attempts and checkpoints (default: :meth:`FaultSettings.from_env`).
     """
@@ -53,7 +59,7 @@ class LocalExecutor:
         """Execute ``specs`` and yield each run's last outcome as it finishes."""
         if not specs:
             return
-        if self.jobs == 1 or len(specs) == 1:
+        if self.jobs == 1:  # more: a pool even for one run, which its worker process contains
             set_threads(self.threads_per_run)
             for spec in specs:
                 yield self._in_process(spec, run_dir, session_id, on_event)
@@ -67,12 +73,38 @@ class LocalExecutor:
         """Run ``spec`` here, trying again while it fails in a way a retry may fix."""
         tries = 1
         while True:
-            outcome = execute_run(spec, run_dir, session_id, on_event, faults=self.faults)
+            stuck = give_up_on(spec, run_dir, session_id)
+            outcome = execute_run(spec, run_dir, session_id, on_event, faults=self.faults, on_stuck=stuck)
             if not should_retry(outcome, tries, self.faults.max_attempts):
                 return outcome
             if on_event is not None:
                 on_event(retry_event(outcome, tries, self.faults.max_attempts))
             tries += 1
+
+
+def give_up_on(spec: RunSpec, run_dir: str | Path, session_id: int | None) -> Callable[[str], None]:
+    """What an in-process run's watchdog does when the run ignores it: fail the run, end the process.
+
+    The run holds this process's main thread for good (an env that swallows the watchdog's
+    exception, or is stuck where no signal reaches), so nothing else can run here: the run is
+    marked failed in the store (finished runs are kept), one line says why on stderr, and the
+    process exits with :data:`EXIT_STUCK`. With ``--jobs 2`` or more the run's worker process is
+    killed instead and the other runs go on.
+    """
+
+    def stuck(reason: str) -> None:
+        message = (
+            f"{spec.label}: {reason}; it is marked failed and this es-bench run stops (--jobs 1 runs "
+            "in this process): fix the env, or rerun with --jobs 2, whose worker processes contain "
+            "such a hang"
+        )
+        try:
+            record_lost_run(store_path(run_dir), spec.run_id, session_id, message)
+        finally:
+            print(f"es-bench: error: {message}", file=sys.stderr, flush=True)
+            os._exit(EXIT_STUCK)
+
+    return stuck
 
 
 def make_executor(
@@ -84,8 +116,9 @@ def make_executor(
 ) -> Any:
     """The executor ``kind``: ``"local"`` (:class:`LocalExecutor`) or ``"ray"`` (:class:`RayExecutor`).
 
-    ``faults`` (default: :meth:`FaultSettings.from_env`) applies to the local executor; Ray
-    tasks read the same environment variables.
+    ``faults`` (default: :meth:`FaultSettings.from_env`; ``es-bench run`` gives
+    :meth:`FaultSettings.from_protocol`) applies to the local executor; Ray tasks read the
+    environment variables alone.
     """
     if kind == "ray":
         return RayExecutor(jobs, threads_per_run, address)

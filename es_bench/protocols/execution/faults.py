@@ -16,9 +16,12 @@ Three guards, set by :class:`FaultSettings`:
   run``, unless it failed on an es_bench error (bad input, NaN/inf returns or observations),
   which a retry would only repeat. A retried run resumes from its checkpoint when it has one.
 
-The defaults are module constants; the environment variables :data:`ENV_VARS` override them
-(``off`` turns a timeout or the checkpoints off), for every run of an ``es-bench run`` and its
-worker processes.
+The defaults are module constants; a protocol's ``executor:`` section sets them for its study
+(``stall_timeout_seconds``, ``run_timeout_seconds``, ``attempts``, ``checkpoint_every_seconds``:
+:meth:`FaultSettings.from_protocol`), and the environment variables :data:`ENV_VARS` override
+both (``off`` turns a timeout or the checkpoints off), for every run of an ``es-bench run`` and
+its worker processes: environment, then protocol, then default. None of them is in a run id or
+the protocol hash, so changing one never changes what a store holds.
 """
 
 from __future__ import annotations
@@ -34,16 +37,17 @@ from types import FrameType
 from typing import Any
 
 from es_bench.errors import ConfigError, EsBenchError
+from es_bench.protocols.study import schema
 
 #: A run with no heartbeat for this long has hung (a generation or an evaluation taking longer
 #: is legitimate only on very large populations or envs: raise it for those).
-DEFAULT_STALL_TIMEOUT_SECONDS = 900.0
+DEFAULT_STALL_TIMEOUT_SECONDS = schema.DEFAULT_STALL_TIMEOUT_SECONDS
 #: Wall-time cap of one attempt (None: none; the run's budget bounds it).
 DEFAULT_RUN_TIMEOUT_SECONDS: float | None = None
 #: Tries of a failing run in one ``es-bench run`` (the first one included).
-DEFAULT_MAX_ATTEMPTS = 2
+DEFAULT_MAX_ATTEMPTS = schema.DEFAULT_ATTEMPTS
 #: Seconds between two checkpoints of a run (None: no checkpoints).
-DEFAULT_CHECKPOINT_EVERY_SECONDS: float | None = 300.0
+DEFAULT_CHECKPOINT_EVERY_SECONDS: float | None = schema.DEFAULT_CHECKPOINT_EVERY_SECONDS
 #: A worker relays its heartbeat to the master at most this often.
 HEARTBEAT_RELAY_SECONDS = 1.0
 #: Time a pool worker may take from receiving a run to its first heartbeat (imports, env start).
@@ -78,23 +82,41 @@ class FaultSettings:
     checkpoint_every_seconds: float | None = DEFAULT_CHECKPOINT_EVERY_SECONDS
 
     @classmethod
-    def from_env(cls, environ: Mapping[str, str] | None = None) -> FaultSettings:
-        """The defaults, overridden by the :data:`ENV_VARS` that are set.
+    def from_env(
+        cls, environ: Mapping[str, str] | None = None, base: FaultSettings | None = None
+    ) -> FaultSettings:
+        """``base`` (default: the defaults), overridden by the :data:`ENV_VARS` that are set.
 
         Raises:
             ConfigError: If a variable holds no valid value.
         """
         env = os.environ if environ is None else environ
+        base = cls() if base is None else base
         return cls(
-            stall_timeout_seconds=_seconds(
-                env, ENV_STALL_TIMEOUT, DEFAULT_STALL_TIMEOUT_SECONDS, zero_ok=False
-            ),
-            run_timeout_seconds=_seconds(env, ENV_RUN_TIMEOUT, DEFAULT_RUN_TIMEOUT_SECONDS, zero_ok=False),
-            max_attempts=_attempts(env),
+            stall_timeout_seconds=_seconds(env, ENV_STALL_TIMEOUT, base.stall_timeout_seconds, zero_ok=False),
+            run_timeout_seconds=_seconds(env, ENV_RUN_TIMEOUT, base.run_timeout_seconds, zero_ok=False),
+            max_attempts=_attempts(env, base.max_attempts),
             checkpoint_every_seconds=_seconds(
-                env, ENV_CHECKPOINT_EVERY, DEFAULT_CHECKPOINT_EVERY_SECONDS, zero_ok=True
+                env, ENV_CHECKPOINT_EVERY, base.checkpoint_every_seconds, zero_ok=True
             ),
         )
+
+    @classmethod
+    def from_protocol(
+        cls, executor: schema.Executor, environ: Mapping[str, str] | None = None
+    ) -> FaultSettings:
+        """A protocol's ``executor:`` settings, overridden by the :data:`ENV_VARS` that are set.
+
+        Raises:
+            ConfigError: If a variable holds no valid value.
+        """
+        given = cls(
+            stall_timeout_seconds=executor.stall_timeout_seconds,
+            run_timeout_seconds=executor.run_timeout_seconds,
+            max_attempts=executor.attempts,
+            checkpoint_every_seconds=executor.checkpoint_every_seconds,
+        )
+        return cls.from_env(environ, base=given)
 
 
 def _seconds(env: Mapping[str, str], name: str, default: float | None, *, zero_ok: bool) -> float | None:
@@ -114,11 +136,11 @@ def _seconds(env: Mapping[str, str], name: str, default: float | None, *, zero_o
     return value
 
 
-def _attempts(env: Mapping[str, str]) -> int:
-    """``ES_BENCH_RUN_ATTEMPTS`` as an integer >= 1, or the default when unset."""
+def _attempts(env: Mapping[str, str], default: int = DEFAULT_MAX_ATTEMPTS) -> int:
+    """``ES_BENCH_RUN_ATTEMPTS`` as an integer >= 1, or ``default`` when unset."""
     raw = env.get(ENV_MAX_ATTEMPTS)
     if raw is None:
-        return DEFAULT_MAX_ATTEMPTS
+        return default
     if not raw.strip().isdigit() or int(raw) < 1:
         raise ConfigError(f"invalid {ENV_MAX_ATTEMPTS}: got {raw!r}; use an integer >= 1 (1: no retry)")
     return int(raw)
@@ -185,13 +207,26 @@ class Watchdog:
     elsewhere (a run executed in a helper thread) the watchdog does nothing and the pool's
     master is the only guard.
 
+    A run that swallows the exception (or is stuck where no signal reaches) would block its
+    thread for good: when ``on_stuck`` is given, it is called (in the watchdog's thread) with the
+    reason once the run has ignored the watchdog for the grace of :func:`kill_after`, the same
+    time after which a pool's master kills a worker. ``es-bench run --jobs 1`` gives a callback
+    that records the run failed and ends the process.
+
     Args:
         heartbeat: The run's heartbeat.
         settings: The timeouts (``None`` ones are off).
+        on_stuck: Called with the reason when the run ignores the watchdog, or None.
     """
 
-    def __init__(self, heartbeat: Heartbeat, settings: FaultSettings) -> None:
+    def __init__(
+        self,
+        heartbeat: Heartbeat,
+        settings: FaultSettings,
+        on_stuck: Callable[[str], None] | None = None,
+    ) -> None:
         self.heartbeat = heartbeat
+        self.on_stuck = on_stuck
         self.stall = settings.stall_timeout_seconds
         self.limit = settings.run_timeout_seconds
         self.active = (self.stall is not None or self.limit is not None) and (
@@ -231,15 +266,21 @@ class Watchdog:
     def _watch(self) -> None:
         poll = min(1.0, min(x for x in (self.stall, self.limit) if x is not None) / 4)
         main = threading.main_thread().ident
-        resend = math.inf
+        resend = noticed = give_up = math.inf
         while not self._stop.wait(poll):
             now = time.monotonic()
             if self._reason is None:
                 self._reason = self.overdue(now)
-                resend = now
+                resend = noticed = now
+                if self._reason is not None:
+                    hit = self.stall if self._reason.startswith("no progress") else self.limit
+                    give_up = now + kill_after(float(hit or 0)) - float(hit or 0)
             if self._reason is not None and now >= resend and self._armed:
                 signal.pthread_kill(main, WATCHDOG_SIGNAL)
                 resend = now + max(2.0, poll)
+            if self.on_stuck is not None and self._armed and now >= give_up:
+                self.on_stuck(f"{self._reason}; the run ignored its watchdog for {now - noticed:.0f} s")
+                return
 
     def overdue(self, now: float) -> str | None:
         """Why the run is overdue at ``now`` (monotonic seconds), or None while it is not."""

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import itertools
 import json
 import os
 import re
@@ -43,13 +44,16 @@ from pathlib import Path
 from es_bench.errors import ConfigError, EsBenchError
 from es_bench.protocols.execution import provenance
 from es_bench.protocols.execution.executors import make_executor
+from es_bench.protocols.execution.faults import FaultSettings
 from es_bench.protocols.execution.progress import ProgressDisplay
+from es_bench.protocols.execution.run_records import run_record
+from es_bench.protocols.execution.search import SearchPlan
 from es_bench.protocols.execution.single_run import RunOutcome
 from es_bench.protocols.store import (
+    LOCK_FILENAME,
     STORE_COMPANIONS,
     STORE_FILENAME,
     DamagedStoreError,
-    RunRecord,
     Store,
     is_es_bench_store,
     write_atomic,
@@ -66,7 +70,8 @@ from es_bench.protocols.study.plan import (
 )
 
 DEFAULT_RUNS_DIR = "runs"
-LOCK_FILENAME = ".lock"
+#: Tries at the lock (a report probing it holds it for an instant: see store.liveness).
+_LOCK_TRIES = 5
 MANIFEST_FILENAME = ".es_bench_run.json"
 PROTOCOL_COPY = "protocol.yaml"
 MODELS_DIRNAME = "models"
@@ -331,6 +336,22 @@ def remove_run_files(run_dir: Path) -> None:
         raise _os_problem(run_dir, exc, "delete earlier results (--fresh)") from None
 
 
+def _flock_soon(fd: int) -> None:
+    """Take the exclusive lock, trying again for a moment (a report's probe holds it briefly).
+
+    Raises:
+        BlockingIOError: If another process still holds it.
+    """
+    for i in range(_LOCK_TRIES):
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            if i == _LOCK_TRIES - 1:
+                raise
+            time.sleep(0.05)
+
+
 @contextmanager
 def run_dir_lock(run_dir: Path) -> Iterator[None]:
     """Hold an exclusive lock on a run directory.
@@ -346,7 +367,7 @@ def run_dir_lock(run_dir: Path) -> Iterator[None]:
         raise _os_problem(run_dir, exc, "write in the run directory") from None
     try:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            _flock_soon(fd)
         except BlockingIOError:
             other = path.read_text().strip() or "?"
             raise ConfigError(
@@ -372,20 +393,6 @@ def prepare_run_dir(run_dir: Path, fresh: bool) -> None:
         write_manifest(run_dir)
     except OSError as exc:
         raise _os_problem(run_dir, exc, "write in the run directory") from None
-
-
-def _record(spec: RunSpec) -> RunRecord:
-    return RunRecord(
-        run_id=spec.run_id,
-        label=spec.label,
-        entry=spec.entry,
-        algo=spec.algo,
-        seed=spec.seed,
-        grid_index=spec.grid_index,
-        grid_point=spec.grid_point,
-        pretrain_from=None if spec.pretrain is None else spec.pretrain.source,
-        config=spec.config(),
-    )
 
 
 def _selected_entries(entries: Sequence[str], only: Sequence[str] | None) -> set[str]:
@@ -444,11 +451,13 @@ def run_protocol(
     check_run_dir(run_dir, fresh)
     n_jobs = jobs or p.executor.jobs
     kind = executor or p.executor.kind
+    faults = FaultSettings.from_protocol(p.executor)  # the ES_BENCH_* variables override it
     if kind == "ray":  # unset jobs: as many runs as the Ray cluster fits
         n_jobs = jobs or (p.executor.jobs if "jobs" in p.executor.model_fields_set else None)
     with run_dir_lock(run_dir):
         prepare_run_dir(run_dir, fresh)
         with Store(run_dir, create=True) as store:  # run_dir exists: its store.sqlite
+            searches = SearchPlan(p, thresholds, store, selected)  # the entries with a search: (trials)
             grew = store.init_protocol(
                 name=p.name,
                 protocol_hash=protocol_hash(p, thresholds),
@@ -460,11 +469,11 @@ def run_protocol(
                     RESOLVED_DEFAULTS_KEY: settings_json(p),
                 },
                 source_path=str(path),
-                run_ids={s.run_id for s in specs},
+                run_ids={s.run_id for s in specs} | searches.stored_ids,
             )
             _write_protocol_copy(run_dir, loaded.text)
             known = {r.run_id for r in store.runs()}
-            store.register_runs(_record(s) for s in specs)
+            store.register_runs(run_record(s) for s in specs)
             if grew and progress:
                 new = sum(s.run_id not in known for s in specs)
                 print(f"{run_dir}: the study grows by {new} run(s); finished runs are kept", file=sys.stderr)
@@ -476,12 +485,17 @@ def run_protocol(
                 command or shlex.join(["es-bench", *sys.argv[1:]]),
                 provenance.collect(threads_per_run=p.executor.threads_per_run, jobs=n_jobs),
             )
-            n_selected = sum(s.entry in selected for s in specs)
-            result = RunResult(run_dir, n_selected, n_selected - len(todo))
-            runs = make_executor(kind, n_jobs, p.executor.threads_per_run, address or p.executor.address)
+            n_selected = sum(s.entry in selected for s in specs) + searches.total
+            result = RunResult(run_dir, n_selected, n_selected - len(todo) - (searches.total - searches.done))
+            runs = make_executor(
+                kind, n_jobs, p.executor.threads_per_run, address or p.executor.address, faults
+            )
             display = ProgressDisplay(n_selected, result.skipped, enabled=progress)
             with display:
-                for outcome in runs.run(todo, run_dir, session, display.on_event):
+                for outcome in itertools.chain(
+                    runs.run(todo, run_dir, session, display.on_event),
+                    searches.run(runs, run_dir, session, display.on_event),  # after the fixed runs
+                ):
                     result.outcomes.append(outcome)
                     display.finished(outcome)
             store.end_session(session)

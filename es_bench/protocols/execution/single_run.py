@@ -46,6 +46,7 @@ from es_bench.protocols.store import (
     FinalMetrics,
     StaleAttemptError,
     Store,
+    StoreError,
     ThresholdRecord,
 )
 from es_bench.protocols.study import algorithm_names as algos
@@ -206,6 +207,10 @@ def _make_callback(
     class ProtocolCallback(BaseCallback):
         """Evaluate on schedule, stop at the budget, report progress, take checkpoints."""
 
+        # ESAlgo calls it once per generation, after the update (es_bench.algos.callbacks.per_generation):
+        # ES evaluations stay at generation ends, and a budget stop keeps the last update.
+        es_bench_per_generation = True
+
         def __init__(self) -> None:
             super().__init__(verbose=0)
             self.stop_reason: str | None = None
@@ -315,7 +320,7 @@ def build_model(
 ) -> Any:
     """Build an (untrained) model.
 
-    ESAlgo gets the env id (or a ``gym.make`` env when there are env kwargs) and builds its
+    ESAlgo gets the env id (or its ``EnvSpec`` with the env kwargs) and builds its
     population's vector env itself; SB3 algorithms get a seeded VecEnv
     (:func:`es_bench.envs.sb3_vec_env.make_sb3_vec_env`: the env's native vector env in one NumPy
     call where it matches the scalar env bit for bit, else ``make_vec_env``'s DummyVecEnv),
@@ -340,11 +345,15 @@ def build_model(
 def _model_env(
     algo: str, env_id: str, env_kwargs: dict[str, Any], n_envs: int, seed: int, vec_normalize: Any
 ) -> Any:
-    """What a model of ``algo`` is built on: an env id or ``gym.Env`` for ESAlgo, a VecEnv for SB3."""
+    """What a model of ``algo`` is built on: an env id or ``EnvSpec`` for ESAlgo, a VecEnv for SB3."""
     if algos.canonical_name(algo) == "ESAlgo":
         import gymnasium as gym
 
-        return gym.make(env_id, **env_kwargs) if env_kwargs else env_id
+        if not env_kwargs:
+            return env_id
+        probe = gym.make(env_id, **env_kwargs)  # its spec holds the kwargs: lanes built from it
+        probe.close()
+        return probe.spec
     return _train_env(env_id, env_kwargs, n_envs, seed, vec_normalize)
 
 
@@ -602,11 +611,14 @@ def execute_run(
     progress: ProgressFn | None = None,
     store: RunRecorder | None = None,
     faults: FaultSettings | None = None,
+    on_stuck: Callable[[str], None] | None = None,
 ) -> RunOutcome:
     """Execute one run and record it in the run directory's store.
 
     Never raises for a failure inside the run: the run is marked ``failed`` instead (a hang
-    or an overrun caught by the watchdog included).
+    or an overrun caught by the watchdog included). A :class:`StoreError` (the store cannot be
+    written: a full disk, ...) is raised, the run left ``running``: it stops the whole
+    ``es-bench run``, whose next invocation resumes the run.
 
     Args:
         spec: The run.
@@ -618,6 +630,8 @@ def execute_run(
             closed when the run ends. Checkpoints are taken only with a :class:`Store` (a
             relay's scratch directory would not outlive the task).
         faults: Timeouts and checkpoints (default: :meth:`FaultSettings.from_env`).
+        on_stuck: Called by the run's watchdog when the run ignores it (see
+            :class:`~es_bench.protocols.execution.faults.Watchdog`), or None.
     """
     faults = FaultSettings.from_env() if faults is None else faults
     store = Store(run_dir) if store is None else store
@@ -633,9 +647,28 @@ def execute_run(
         elif keep:
             checkpoints.discard(run_dir, spec.run_id)  # an unusable one: start from zero
         _start_event(spec, progress, resume)
-        return _attempt(spec, run_dir, store, attempt, progress, faults, resume, keep)
+        return _attempt(spec, run_dir, store, attempt, progress, faults, resume, keep, on_stuck)
     finally:
         store.close()
+
+
+def with_tensorboard_log(spec: RunSpec, run_dir: str | Path) -> RunSpec:
+    """``spec`` with ``tensorboard_log=RUN_DIR/tensorboard/<run_id>`` for its models, when it asks for it.
+
+    With ``executor.tensorboard`` (``spec.tensorboard``), each model of the run (the ES phase
+    and the fine-tuned model too) writes SB3's TensorBoard event files there, unless its
+    hyperparameters name a ``tensorboard_log`` of their own. The run id is unchanged: it was
+    computed from the protocol, and ``tensorboard`` is not part of it.
+    """
+    if not spec.tensorboard:
+        return spec
+    import torch.utils.tensorboard  # noqa: F401  (imported here, before the run's clock starts)
+
+    log = {"tensorboard_log": str(Path(run_dir) / "tensorboard" / spec.run_id)}
+    pre = spec.pretrain
+    if pre is not None:
+        pre = replace(pre, hyperparams={**log, **pre.hyperparams})
+    return replace(spec, hyperparams={**log, **spec.hyperparams}, pretrain=pre)
 
 
 def _start_event(spec: RunSpec, progress: ProgressFn | None, resume: Checkpoint | None) -> None:
@@ -661,14 +694,16 @@ def _attempt(
     faults: FaultSettings,
     resume: Checkpoint | None,
     keep: bool,
+    on_stuck: Callable[[str], None] | None = None,
 ) -> RunOutcome:
     """Train, evaluate and record one claimed attempt; a failure is recorded, not raised."""
     resumed_from = None if resume is None else resume.run_steps
     evaluator = None
     try:
+        spec = with_tensorboard_log(spec, run_dir)
         _warm_imports(spec)  # imports are not training time
         heartbeat = Heartbeat(spec.run_id, progress)
-        with Watchdog(heartbeat, faults):
+        with Watchdog(heartbeat, faults, on_stuck):
             ev = spec.eval
             evaluator = PolicyEvaluator(
                 spec.env_id,
@@ -712,7 +747,9 @@ def _attempt(
             attempt=attempt,
             resumed_from=resumed_from,
         )
-    except StaleAttemptError:
+    except (StaleAttemptError, StoreError):
+        # the store cannot be written (a full disk, ...): not this run's failure, and no other
+        # run could record either; the run stays 'running' and es-bench run stops (exit 2)
         raise
     except (Exception, RunTimeout) as exc:  # any failure inside a run: record it, let the others go on
         again = retryable(exc)

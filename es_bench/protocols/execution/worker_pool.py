@@ -14,7 +14,10 @@ over its own pipe. The master watches every worker's pipe and process:
   its run fails with the reason;
 * a failed run is submitted again, up to ``max_attempts`` tries, unless its error is one a
   retry would repeat (:func:`~es_bench.protocols.execution.faults.retryable`); a retried run
-  resumes from its checkpoint when it has one.
+  resumes from its checkpoint when it has one;
+* a run that cannot write the store (:class:`~es_bench.protocols.store.StoreError`: a full
+  disk, ...) stops the whole pool: the master raises it, its workers are killed, and the runs
+  they held stay ``running`` for the next ``es-bench run`` to resume.
 
 Worker processes are tied to the parent's life (Linux ``PR_SET_PDEATHSIG``): a ``kill -9`` of
 ``es-bench run`` takes its workers down with it, so no orphan keeps writing while a rerun
@@ -46,7 +49,7 @@ from es_bench.protocols.execution.faults import (
 )
 from es_bench.protocols.execution.single_run import RunOutcome, execute_run
 from es_bench.protocols.execution.threads import set_threads
-from es_bench.protocols.store import StaleAttemptError, store_path
+from es_bench.protocols.store import StaleAttemptError, StoreError, store_path
 from es_bench.protocols.study.plan import RunSpec
 
 EventFn = Callable[[dict[str, Any]], None]
@@ -73,12 +76,18 @@ def _put(event: dict[str, Any]) -> None:
 
 
 def _run_safely(spec: RunSpec, run_dir: str, session_id: int | None, faults: FaultSettings) -> RunOutcome:
-    """``execute_run``, with what it lets through turned into an outcome (the worker lives on)."""
+    """``execute_run``, with what it lets through turned into an outcome (the worker lives on).
+
+    Raises:
+        StoreError: The store cannot be written (a full disk, ...): the master stops the session.
+    """
     try:
         return execute_run(spec, run_dir, session_id, _put, faults=faults)
     except StaleAttemptError:
         return RunOutcome(spec.run_id, spec.label, "skipped")
-    except Exception as exc:  # a store error, say: this run fails, the worker takes the next
+    except StoreError:
+        raise
+    except Exception as exc:  # an unexpected error around the run: it fails, the worker takes the next
         message = " ".join(f"{type(exc).__name__}: {exc}".split())
         return RunOutcome(spec.run_id, spec.label, "failed", error=message)
 
@@ -96,7 +105,12 @@ def _worker_main(conn: Any, threads: int) -> None:
             return
         if task is None:
             return
-        conn.send(("outcome", _run_safely(*task)))
+        try:
+            outcome = _run_safely(*task)
+        except StoreError as exc:  # the master raises it: the session stops
+            conn.send(("store_error", str(exc)))
+            continue
+        conn.send(("outcome", outcome))
 
 
 def should_retry(outcome: RunOutcome, tries: int, max_attempts: int) -> bool:
@@ -184,12 +198,17 @@ class _Worker:
         """Hand the events the worker sent to ``on_event``; return its outcome once it sent it.
 
         None while the run goes on, or when the worker died (mid-message, even).
+
+        Raises:
+            StoreError: The worker's run could not write the store (a full disk, ...).
         """
         try:
             while self.conn.poll():
                 kind, payload = self.conn.recv()
                 if kind == "outcome":
                     return payload
+                if kind == "store_error":
+                    raise StoreError(payload)
                 on_event(payload)
         except (EOFError, OSError):
             pass

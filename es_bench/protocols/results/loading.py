@@ -3,27 +3,34 @@
 :func:`load_results` reads a run directory's store (through :class:`~es_bench.protocols.store.
 Store`'s read API only) and groups its runs by *algorithm entry x grid point*: the seeds of
 one configuration (:class:`Group`). Only finished runs enter a group's ``runs``; unfinished
-and failed runs are kept in ``unfinished`` so a report never silently drops them. The
+and failed runs are kept in ``unfinished`` so a report never silently drops them. A run the
+store holds as ``running`` whose ``es-bench run`` is gone (killed, the run directory's lock free)
+is read with the status ``interrupted`` (:mod:`es_bench.protocols.store.liveness`). The
 statistics are computed from these groups by :mod:`.summary`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from es_bench.protocols.store import (
+    INTERRUPTED,
     CurvePoint,
     FinalMetrics,
     RunRecord,
     SessionRecord,
     Store,
     ThresholdRecord,
+    interrupted,
+    live_session,
+    store_path,
 )
 
 __all__ = [
+    "INTERRUPTED",
     "Group",
     "Results",
     "RunData",
@@ -31,7 +38,16 @@ __all__ = [
     "dig",
     "load_results",
     "provenance_fields",
+    "status_text",
 ]
+
+#: How each run status reads in the report and the terminal summary.
+_STATUS_TEXT = {INTERRUPTED: "interrupted (rerun to resume)"}
+
+
+def status_text(status: str) -> str:
+    """A run status for people: ``interrupted (rerun to resume)``, the others as they are."""
+    return _STATUS_TEXT.get(status, status)
 
 
 @dataclass(frozen=True)
@@ -63,7 +79,8 @@ class Group:
         grid_point: The grid values (``{}`` without a grid).
         pretrain_from: The ES entry the runs are pretrained from, or None.
         runs: The finished runs, by seed.
-        unfinished: Runs of this configuration that are not finished (pending, running, failed).
+        unfinished: Runs of this configuration that are not finished (pending, running,
+            interrupted, failed).
     """
 
     label: str
@@ -246,6 +263,8 @@ def load_results(run_dir: Path) -> Results:
         curves = store.curves()
         finals = store.final_metrics()
         thresholds = store.thresholds()
+    live = live_session(store_path(run_dir).parent, sessions)
+    runs = [replace(r, status=INTERRUPTED) if interrupted(r, live) else r for r in runs]
     keyed: dict[tuple[str, int], list[RunRecord]] = {}
     for r in runs:  # protocol order: first appearance of (entry, grid index)
         keyed.setdefault((r.entry, r.grid_index), []).append(r)

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from es_bench.protocols.store import CurvePoint, ThresholdRecord
+from es_bench.protocols.store import CurvePoint, FinalMetrics, ThresholdRecord
 
 
 def time_to_threshold(
@@ -78,3 +78,40 @@ def normalized_auc(x: Sequence[float], y: Sequence[float]) -> float:
         return float(ys[-1])
     area = float(np.sum((xs[1:] - xs[:-1]) * (ys[1:] + ys[:-1]) / 2.0))
     return area / span
+
+
+CENSORED_PENALTY = 1.0
+"""Default ``censored_penalty`` of the ``steps_to_threshold`` objective: a run that never reaches
+the threshold counts as ``(1 + penalty) x`` the env steps it trained (twice its budget), so it
+ranks behind every run that reaches it within the same budget."""
+
+
+def run_objective(
+    objective: str,
+    final: FinalMetrics,
+    thresholds: Sequence[ThresholdRecord],
+    fraction: float | None = None,
+    censored_penalty: float = CENSORED_PENALTY,
+) -> float:
+    """One run's value of a search objective (what ``search:`` optimises, ``es-bench importance`` ranks).
+
+    Args:
+        objective: ``"steps_to_threshold"`` (minimised) or ``"final_return"`` (maximised).
+        final: The run's final metrics.
+        thresholds: The run's time-to-threshold records.
+        fraction: The threshold fraction (``steps_to_threshold``).
+        censored_penalty: A censored run counts as ``(1 + censored_penalty) x`` its steps trained.
+
+    Returns:
+        The env steps of the first evaluation at or above the threshold (censored: the steps it
+        trained times ``1 + censored_penalty``), or the final mean return; NaN when the run
+        holds no record of ``fraction``.
+    """
+    if objective == "final_return":
+        return float(final.final_return_mean)
+    if objective != "steps_to_threshold":
+        raise ValueError(f"unknown objective {objective!r}; use steps_to_threshold or final_return")
+    for t in thresholds:
+        if fraction is not None and math.isclose(t.fraction, fraction):
+            return float(t.steps) if t.reached else float(t.steps) * (1.0 + censored_penalty)
+    return math.nan

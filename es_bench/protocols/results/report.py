@@ -33,7 +33,7 @@ from matplotlib.typing import ColorType
 from es_bench.errors import ConfigError
 from es_bench.protocols.results import conditions, plots
 from es_bench.protocols.results.formatting import format_fraction, format_number, markdown_table
-from es_bench.protocols.results.loading import Group, Results, budget_text, load_results
+from es_bench.protocols.results.loading import Group, Results, budget_text, load_results, status_text
 from es_bench.protocols.results.summary import (
     PROBABILITY_NOTE,
     STATISTICS_NOTE,
@@ -486,7 +486,7 @@ def _unfinished_section(results: Results) -> list[str]:
     rows = [
         [
             r.label,
-            r.status,
+            status_text(r.status),
             str(r.attempts),
             (r.error or "").splitlines()[0][:120] if r.error else "",
         ]
@@ -499,7 +499,8 @@ def _unfinished_section(results: Results) -> list[str]:
         "## Runs not finished",
         "",
         "These runs are left out of every statistic above; rerun the same `es-bench run` "
-        "command to finish them.",
+        "command to finish them (an interrupted run, whose `es-bench run` was stopped or killed, "
+        "resumes from its last checkpoint).",
         "",
         markdown_table(["run", "status", "attempts", "error"], rows),
     ]

@@ -7,7 +7,7 @@ censored median time to the threshold in training seconds and in env steps, with
 seeds reaching it. The title says how the threshold is defined (and marks one a trivial policy
 reaches); entries with a grid get a robustness line; the resolution of the crossings is given
 when the store recorded it; each run that got less than 90% of a core gets a warning line;
-failed runs are listed.
+interrupted runs (left running by an ``es-bench run`` that is gone) and failed runs are listed.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 
 from es_bench.protocols.results import conditions
 from es_bench.protocols.results.formatting import format_fraction, format_number, text_table
-from es_bench.protocols.results.loading import Results, load_results
+from es_bench.protocols.results.loading import INTERRUPTED, Results, load_results, status_text
 from es_bench.protocols.results.summary import (
     STATISTICS_NOTE,
     headline_cells,
@@ -109,6 +109,12 @@ def summary_table(run_dir: str | Path, fraction: float | None = None) -> str:
             f"{conditions.CONTENDED_RATIO:g}"
             + (f", load average up to {c.load_average:.2f}" if c.load_average is not None else "")
             + "): its seconds are inflated; run fewer runs at once or on a quieter machine"
+        )
+    stopped = [r for g in results.groups for r in g.unfinished if r.status == INTERRUPTED]
+    if stopped:
+        parts.append(
+            f"{status_text(INTERRUPTED)}, their es-bench run was stopped or killed:\n"
+            + "\n".join(f"  {r.label}" for r in stopped)
         )
     failed = [r for g in results.groups for r in g.unfinished if r.status == "failed"]
     if failed:

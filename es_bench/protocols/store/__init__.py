@@ -101,6 +101,8 @@ readonly=True)``) with ``path`` the run directory or the ``.sqlite`` file, then
 :meth:`Store.final_metrics`, :meth:`Store.thresholds`, :meth:`Store.protocol_config`,
 :meth:`Store.protocol_yaml`, :meth:`Store.protocol_name`, :meth:`Store.provenance`,
 :meth:`Store.sessions`. They return the frozen dataclasses below and plain dicts.
+:meth:`Store.to_dataframe` (:mod:`.tables`) flattens them into a pandas DataFrame, one row per
+evaluation or per run (pandas is imported only then; it is not a dependency).
 """
 
 from __future__ import annotations
@@ -116,6 +118,7 @@ from es_bench.protocols.store.database import (
     remove_store,
     store_path,
 )
+from es_bench.protocols.store.liveness import INTERRUPTED, LOCK_FILENAME, interrupted, live_session, lock_held
 from es_bench.protocols.store.records import (
     CurvePoint,
     DamagedStoreError,
@@ -128,6 +131,8 @@ from es_bench.protocols.store.records import (
 )
 
 __all__ = [
+    "INTERRUPTED",
+    "LOCK_FILENAME",
     "SCHEMA_VERSION",
     "STORE_COMPANIONS",
     "STORE_FILENAME",
@@ -141,7 +146,10 @@ __all__ = [
     "StoreError",
     "ThresholdRecord",
     "describe_sqlite_error",
+    "interrupted",
     "is_es_bench_store",
+    "live_session",
+    "lock_held",
     "remove_store",
     "store_path",
     "write_atomic",

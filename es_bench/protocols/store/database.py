@@ -1002,6 +1002,25 @@ class Store:
             )
         return out
 
+    def to_dataframe(self, per: str = "eval") -> Any:
+        """The results as a pandas DataFrame (pandas is imported here; it is not a dependency).
+
+        Args:
+            per: ``"eval"``: one row per evaluation (learning-curve point) of every run;
+                ``"run"``: one row per run, with its final metrics and threshold crossings.
+                The columns are described in :mod:`es_bench.protocols.store.tables`.
+
+        Returns:
+            A ``pandas.DataFrame``, its rows in protocol order.
+
+        Raises:
+            MissingDependencyError: If pandas is not installed (``pip install pandas``).
+            ConfigError: If ``per`` is neither ``"eval"`` nor ``"run"``.
+        """
+        from es_bench.protocols.store.tables import to_dataframe
+
+        return to_dataframe(self, per)
+
 
 def _short_value(value: Any, limit: int = 40) -> str:
     """Compact JSON of a value for a message (cut at ``limit`` characters)."""

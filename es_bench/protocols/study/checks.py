@@ -56,13 +56,28 @@ def check_protocol(loaded: LoadedProtocol, *, build: bool = True) -> None:
     p = loaded.protocol
     check_env(loaded)
     check_threshold(loaded)
+    check_tensorboard(loaded)
     for name, entry in p.algorithms.items():
         check_entry(loaded, name, entry)
+        if entry.search is not None:
+            check_search(loaded, name, entry)
     for name, entry in p.algorithms.items():
         if entry.pretrain is not None:
             check_pretrain(loaded, name, entry)
     if build:
         check_models(loaded)
+
+
+def check_tensorboard(loaded: LoadedProtocol) -> None:
+    """``executor.tensorboard: true`` needs the optional package ``tensorboard``."""
+    from importlib.util import find_spec
+
+    if loaded.protocol.executor.tensorboard and find_spec("tensorboard") is None:
+        raise loaded.error(
+            ("executor", "tensorboard"),
+            "tensorboard: true needs the optional package 'tensorboard', which is not installed; "
+            "install it with: pip install 'es-bench[tensorboard]', or remove the key",
+        )
 
 
 def ensure_env_registered(env_id: str) -> None:
@@ -156,6 +171,49 @@ def check_entry(loaded: LoadedProtocol, name: str, entry: AlgorithmEntry) -> Non
                 first = exc.errors(include_url=False)[0]["msg"]
                 raise loaded.error((*base, "grid", key), f"value {value!r} is invalid: {first}") from None
             _check_fields(loaded, (*base, "grid"), cls, point_entry, grid_key=key)
+
+
+def check_search(loaded: LoadedProtocol, name: str, entry: AlgorithmEntry) -> None:
+    """A ``search:``: keys that address real fields, valid bounds and choices, a known fraction.
+
+    Each bound and choice is applied to the entry like a grid value and checked as one; the
+    objective's ``fraction`` must be one of the protocol's threshold fractions.
+    """
+    search = entry.search
+    assert search is not None
+    base = ("algorithms", name, "search")
+    cls = _resolve(loaded, ("algorithms", name, "algo"), entry.algo)
+    dumped = entry.model_dump(by_alias=True, exclude={"search"})
+    seen: dict[tuple[str, ...], str] = {}
+    for key, param in search.params.items():
+        loc = (*base, "params", key)
+        path = grid_path(key)
+        if path in seen:
+            raise loaded.error(loc, f"{key!r} names the same value as {seen[path]!r}; keep one of them")
+        seen[path] = key
+        if path[0] == "pretrain" and entry.pretrain is None:
+            raise loaded.error(loc, "this entry has no pretrain; remove the key or add pretrain")
+        if len(path) == 1 and path[0] in GRID_ROOTS:
+            raise loaded.error(
+                loc, f"search keys name one value, e.g. {path[0]}.<name>; {key!r} is a whole section"
+            )
+        values = param.choices if param.choices is not None else [param.low, param.high]
+        for value in values:
+            try:
+                point_entry = AlgorithmEntry.model_validate(apply_grid_point(dumped, {key: value}))
+            except ConfigError as exc:  # a key through a value that is not a mapping
+                raise loaded.error(loc, str(exc).replace("grid key", "search key")) from None
+            except ValidationError as exc:  # a bad value
+                first = exc.errors(include_url=False)[0]["msg"]
+                raise loaded.error(loc, f"value {value!r} is invalid: {first}") from None
+            _check_fields(loaded, (*base, "params"), cls, point_entry, grid_key=key)
+    fractions = loaded.protocol.threshold.fractions
+    if search.fraction is not None and not any(math.isclose(search.fraction, f) for f in fractions):
+        raise loaded.error(
+            (*base, "fraction"),
+            f"fraction {search.fraction:g} is not one of the protocol's threshold fractions "
+            f"({', '.join(f'{f:g}' for f in fractions)}); pick one of them or add it to threshold.fractions",
+        )
 
 
 def _check_fields(
@@ -303,12 +361,15 @@ def check_run_count(loaded: LoadedProtocol) -> None:
         return
     biggest = max(counts, key=counts.__getitem__)
     loc: tuple = ("algorithms", biggest, "grid") if p.algorithms[biggest].grid else ("seeds",)
+    if p.algorithms[biggest].search is not None:
+        loc = ("algorithms", biggest, "search", "trials")
     parts = [f"{name} {n:,}" for name, n in sorted(counts.items(), key=lambda kv: -kv[1])[:3]]
     more = ", ..." if len(counts) > 3 else ""
+    searches = ", or a search's trials x its seeds" if any(e.search for e in p.algorithms.values()) else ""
     raise loaded.error(
         loc,
         f"the protocol expands to {total:,} runs ({', '.join(parts)}{more}: grid points x "
-        f"{len(p.seeds):,} seeds per entry), over the limit of {MAX_RUNS:,} runs (MAX_RUNS); "
+        f"{len(p.seeds):,} seeds per entry{searches}), over the limit of {MAX_RUNS:,} runs (MAX_RUNS); "
         "shrink the grids or the seeds, or split the study into several protocols",
     )
 

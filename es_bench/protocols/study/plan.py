@@ -25,7 +25,10 @@ from es_bench.protocols.study.schema import AlgorithmEntry, Protocol
 GRID_ROOTS = ("hyperparams", "policy_kwargs", "env_kwargs", "n_envs", "pretrain", "policy")
 ID_LENGTH = 12
 #: RunSpec fields that are not part of a run's identity (not hashed into its id).
-_NOT_IDENTITY = ("run_id", "label", "grid_index", "grid_point", "thresholds", "save_models", "trivial_return")
+_NOT_IDENTITY = (
+    "run_id", "label", "grid_index", "grid_point", "thresholds", "save_models", "trivial_return",
+    "tensorboard",
+)
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,11 @@ class RunSpec:
         save_models: Save the final model in the run directory.
         trivial_return: The env's trivial-policy return (recorded beside each threshold, so
             the tables can mark thresholds a trivial policy already reaches), or None.
+        tensorboard: Write SB3 TensorBoard event files under ``RUN_DIR/tensorboard/<run_id>/``
+            (``executor.tensorboard``; not part of the run's identity).
+        trial: For a run of a ``search:`` trial, ``{"number": n, "search": hash}`` (the hash of
+            the search without its trial count, :func:`search_hash`); None otherwise (and then
+            left out of the configuration, so the ids of every other run stay as they were).
     """
 
     run_id: str
@@ -99,10 +107,14 @@ class RunSpec:
     thresholds: tuple[tuple[float, float], ...] = field(default=())
     save_models: bool = False
     trivial_return: float | None = None
+    tensorboard: bool = False
+    trial: dict[str, Any] | None = None
 
     def config(self) -> dict[str, Any]:
         """The resolved configuration that identifies the run (hashed into ``run_id``)."""
         d = {f.name: plain_copy(getattr(self, f.name)) for f in fields(self) if f.name not in _NOT_IDENTITY}
+        if d["trial"] is None:
+            del d["trial"]  # not a search trial: the ids of protocols written before searches stay
         if d["pretrain"] is not None and d["pretrain"]["prefill_epsilon"] is None:
             d["pretrain"].pop("prefill_epsilon")  # unset: the ids of protocols written before it stay
         return d
@@ -197,11 +209,22 @@ def count_runs(protocol: Protocol) -> dict[str, int]:
     A protocol over :data:`~es_bench.protocols.study.schema.MAX_RUNS` in all is refused when it
     is loaded (:func:`es_bench.protocols.study.checks.check_run_count`).
     """
-    n_seeds = len(protocol.seeds)
-    return {
-        name: math.prod(len(values) for values in entry.grid.values()) * n_seeds
-        for name, entry in protocol.algorithms.items()
-    }
+    entries = protocol.algorithms.items()
+    return {name: _points(entry) * len(entry_seeds(protocol, entry)) for name, entry in entries}
+
+
+def _points(entry: AlgorithmEntry) -> int:
+    """An entry's configurations: its grid points, or its search's trials."""
+    if entry.search is not None:
+        return entry.search.trials
+    return math.prod(len(values) for values in entry.grid.values())
+
+
+def entry_seeds(protocol: Protocol, entry: AlgorithmEntry) -> list[int]:
+    """The seeds an entry's configurations run on: a search's own ``seeds``, else the protocol's."""
+    if entry.search is not None and entry.search.seeds is not None:
+        return entry.search.seeds
+    return protocol.seeds
 
 
 def count_values(data: Any) -> int:
@@ -217,8 +240,7 @@ def count_point_values(protocol: Protocol) -> dict[str, int]:
     """Per entry, the values its grid points' configurations hold: grid points x the entry's values."""
     out = {}
     for name, entry in protocol.algorithms.items():
-        points = math.prod(len(values) for values in entry.grid.values())
-        out[name] = points * count_values(entry.model_dump(by_alias=True, exclude={"grid"}))
+        out[name] = _points(entry) * count_values(entry.model_dump(by_alias=True, exclude={"grid", "search"}))
     return out
 
 
@@ -315,6 +337,8 @@ def expand(protocol: Protocol, thresholds: tuple[tuple[float, float], ...] = ())
     runs: list[RunSpec] = []
     trivial = resolve_trivial(protocol) if thresholds else None
     for name, entry in protocol.algorithms.items():
+        if entry.search is not None:
+            continue  # its runs are its search's trials, made one at a time (see trial_runs)
         base = entry.model_dump(by_alias=True)
         for gi, point in enumerate(grid_points(entry)):
             resolved = AlgorithmEntry.model_validate(apply_grid_point(base, point))
@@ -327,6 +351,57 @@ def expand(protocol: Protocol, thresholds: tuple[tuple[float, float], ...] = ())
                 for seed, run_id in zip(protocol.seeds, ids, strict=True)
             )
     return runs
+
+
+def search_hash(entry: AlgorithmEntry) -> str:
+    """Hash of an entry's search without its trial count: a trial's runs carry it in their ids.
+
+    So raising ``trials`` keeps the finished trials, and any other change to the search (space,
+    sampler, seed, objective, seeds) starts a new one.
+    """
+    assert entry.search is not None
+    return stable_hash(entry.search.model_dump(exclude={"trials"}))
+
+
+def _trial_label(name: str, number: int, point: dict[str, Any], seed: int) -> str:
+    values = ",".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in point.items())
+    return f"{name}[trial={number},{values}] seed={seed}"
+
+
+def trial_runs(
+    protocol: Protocol,
+    name: str,
+    number: int,
+    point: dict[str, Any],
+    thresholds: tuple[tuple[float, float], ...] = (),
+) -> list[RunSpec]:
+    """The runs of one search trial: the entry with the trial's values applied like a grid point.
+
+    Args:
+        protocol: A validated (and checked) protocol.
+        name: An entry with a ``search:``.
+        number: The trial's number (0, 1, ...): its runs' ``grid_index``.
+        point: The trial's values, by search key (dotted paths, as grid keys).
+        thresholds: Resolved thresholds (see :func:`resolve_thresholds`).
+
+    Returns:
+        One RunSpec per seed of the search (:func:`entry_seeds`), in seed order.
+    """
+    entry = protocol.algorithms[name]
+    base = entry.model_dump(by_alias=True, exclude={"search"})
+    resolved = AlgorithmEntry.model_validate(apply_grid_point(base, point))
+    trivial = resolve_trivial(protocol) if thresholds else None
+    template = replace(
+        _point_spec(protocol, name, number, point, resolved, thresholds, trivial),
+        trial={"number": number, "search": search_hash(entry)},
+    )
+    seeds = entry_seeds(protocol, entry)
+    ids = seed_hashes(template.config(), seeds)
+    label = resolved.label or name
+    return [
+        _seeded(template, seed, _trial_label(label, number, point, seed), run_id)
+        for seed, run_id in zip(seeds, ids, strict=True)
+    ]
 
 
 def _seeded(template: RunSpec, seed: int, label: str, run_id: str) -> RunSpec:
@@ -402,6 +477,7 @@ def _point_spec(
         thresholds=thresholds,
         save_models=protocol.save_models,
         trivial_return=trivial,
+        tensorboard=protocol.executor.tensorboard,
     )
 
 
@@ -431,5 +507,7 @@ def protocol_hash(protocol: Protocol, thresholds: tuple[tuple[float, float], ...
     for entry in data["algorithms"].values():
         if entry.get("pretrain") is not None and entry["pretrain"]["prefill_epsilon"] is None:
             del entry["pretrain"]["prefill_epsilon"]
+        if entry.get("search", False) is None:
+            del entry["search"]  # no search: the hash of a protocol written before searches stay
     data["resolved_thresholds"] = thresholds
     return stable_hash(data, length=64)

@@ -42,6 +42,18 @@ MAX_VECTOR_ENVS = 1024
 """The most sub-envs one vector env may hold (``n_envs``, ``eval.episodes``): each is a live env in
 the run's process."""
 
+DEFAULT_STALL_TIMEOUT_SECONDS = 900.0
+"""Default ``executor.stall_timeout_seconds``: a run with no heartbeat for this long has hung."""
+
+DEFAULT_ATTEMPTS = 2
+"""Default ``executor.attempts``: tries of a failing run in one ``es-bench run``, the first included."""
+
+MAX_ATTEMPTS = 100
+"""The most tries ``executor.attempts`` may ask for."""
+
+DEFAULT_CHECKPOINT_EVERY_SECONDS = 300.0
+"""Default ``executor.checkpoint_every_seconds``: seconds between two checkpoints of a run."""
+
 
 class _Model(BaseModel):
     """Base of every protocol model: unknown keys are errors."""
@@ -230,6 +242,131 @@ class VecNormalizeSpec(_Model):
     gamma: float = Field(default=0.99, gt=0, le=1)
 
 
+_SCALAR_CHOICE = (str, int, float, bool, type(None))
+
+
+def _is_int(value: Any) -> bool:
+    return type(value) is int
+
+
+class SearchParam(_Model):
+    """One searched value: a range ``{low, high, log?, step?}`` or a list ``{choices: [...]}``.
+
+    A range whose ``low``, ``high`` (and ``step``) are all integers is searched over integers,
+    any other over floats; ``log: true`` searches the logarithm (``low`` must be > 0).
+    """
+
+    low: int | float | None = Field(default=None, allow_inf_nan=False)
+    high: int | float | None = Field(default=None, allow_inf_nan=False)
+    log: bool = False
+    step: int | float | None = Field(default=None, gt=0, allow_inf_nan=False)
+    choices: list[Any] | None = None
+
+    @model_validator(mode="after")
+    def _shape(self) -> SearchParam:
+        if self.choices is not None:
+            extra = [k for k in ("low", "high", "step") if getattr(self, k) is not None] + (
+                ["log"] if self.log else []
+            )
+            if extra:
+                raise ValueError(f"give choices or a range (low, high), not both; remove {', '.join(extra)}")
+            if not self.choices:
+                raise ValueError("choices is empty; list at least one value, e.g. {choices: [32, 64]}")
+            for value in self.choices:
+                if type(value) not in _SCALAR_CHOICE:
+                    raise ValueError(
+                        f"choice {_short(value)} is not a plain value (a number, string, true/false or "
+                        "null); search lists such as net_arch with a grid: instead"
+                    )
+            if len({repr(x) for x in self.choices}) != len(self.choices):
+                raise ValueError(f"choices repeat a value: {_short(self.choices)}")
+            return self
+        if self.low is None or self.high is None:
+            raise ValueError(
+                "give a range {low: L, high: H} (with log: true or step: S if wanted) or {choices: [...]}"
+            )
+        if not self.low < self.high:
+            raise ValueError(f"low must be below high, got low {self.low!r} and high {self.high!r}")
+        if self.log and self.low <= 0:
+            raise ValueError(f"log: true needs low > 0, got low {self.low!r}; raise low or drop log")
+        if self.log and self.step is not None:
+            raise ValueError("give log: true or step, not both (Optuna samples one or the other)")
+        return self
+
+    @property
+    def is_int(self) -> bool:
+        """A range over integers (low, high and step all integers)."""
+        return (
+            self.choices is None
+            and _is_int(self.low)
+            and _is_int(self.high)
+            and (self.step is None or _is_int(self.step))
+        )
+
+
+TPE_STARTUP_TRIALS = 10
+"""Default ``startup_trials`` of ``sampler: tpe``: random trials before TPE models the results
+(Optuna's own default)."""
+SEARCH_OBJECTIVES = {"steps_to_threshold": "minimize", "final_return": "maximize"}
+"""The objectives of a ``search:`` and the direction each is optimised in."""
+
+
+class Search(_Model):
+    """An Optuna search over an entry's hyperparameters (instead of a ``grid:``).
+
+    Each trial is the entry with the trial's values applied exactly like a grid point, run on
+    ``seeds`` (default: the protocol's); its objective is the median over those seeds.
+    """
+
+    params: dict[str, SearchParam] = Field(min_length=1)
+    trials: int = Field(gt=0, le=MAX_RUNS)
+    sampler: Literal["tpe", "random"] = "tpe"
+    seed: int = Field(default=0, ge=0, lt=SEED_LIMIT)
+    startup_trials: int | None = Field(default=None, gt=0, le=MAX_RUNS)
+    pruner: str = "none"
+    objective: Literal["steps_to_threshold", "final_return"] = "steps_to_threshold"
+    fraction: float | None = None
+    censored_penalty: float = Field(default=1.0, ge=0, allow_inf_nan=False)
+    seeds: list[int] | None = None
+
+    @field_validator("pruner")
+    @classmethod
+    def _pruner(cls, v: str) -> str:
+        if v != "none":
+            raise ValueError(
+                f"pruner {_short(v)} is not supported: a run is never stopped midway, so a pruner "
+                "could not act on its evaluations; remove pruner (or write pruner: none)"
+            )
+        return v
+
+    @field_validator("seeds", mode="before")
+    @classmethod
+    def _seeds(cls, v: Any) -> Any:
+        if isinstance(v, int) and not isinstance(v, bool):
+            if not 0 < v <= MAX_RUNS:
+                raise ValueError(f"a seed count must be in 1..{MAX_RUNS:,}, got {v}; or give a list of seeds")
+            return list(range(v))
+        if isinstance(v, list):
+            if not v:
+                raise ValueError("seeds is empty; give a list of seeds or remove it (the protocol's seeds)")
+            for i, seed in enumerate(v):
+                _check_seed(i, seed)
+            if len(set(v)) != len(v):
+                raise ValueError(f"seeds must be distinct, got {_short(v)}; remove the repeat")
+        return v
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Search:
+        if self.fraction is not None:
+            if self.objective != "steps_to_threshold":
+                raise ValueError(f"fraction belongs to objective: steps_to_threshold, not {self.objective}")
+            if not 0.0 < self.fraction <= 1.0:
+                raise ValueError(f"fraction must be in (0, 1], got {self.fraction}")
+        if self.startup_trials is not None and self.sampler != "tpe":
+            raise ValueError("startup_trials is the random warm-up of sampler: tpe; remove it")
+        return self
+
+
 class AlgorithmEntry(_Model):
     """One named algorithm configuration of the comparison."""
 
@@ -243,6 +380,7 @@ class AlgorithmEntry(_Model):
     pretrain: Pretrain | None = None
     budget: Budget | None = None
     grid: dict[str, list[Any]] = Field(default_factory=dict)
+    search: Search | None = None
     label: str | None = None
 
     @field_validator("grid")
@@ -255,6 +393,21 @@ class AlgorithmEntry(_Model):
                 raise ValueError(f"grid key {key!r} repeats a value: {values}")
         return v
 
+    @model_validator(mode="after")
+    def _grid_or_search(self) -> AlgorithmEntry:
+        if self.search is not None and self.grid:
+            both = [key for key in self.search.params if key in self.grid]
+            if both:
+                raise ValueError(
+                    f"key {both[0]!r} is in both grid and search.params; a value is searched or "
+                    "listed, not both: remove it from one"
+                )
+            raise ValueError(
+                "give grid: or search:, not both (a search's trials are its configurations); "
+                "move the grid values into search.params as {choices: [...]}"
+            )
+        return self
+
 
 class Executor(_Model):
     """Where runs execute: ``local`` processes, ``jobs`` at a time, or ``ray`` tasks (``address``)."""
@@ -263,6 +416,19 @@ class Executor(_Model):
     jobs: int = Field(default=1, gt=0)
     threads_per_run: int = Field(default=1, gt=0)
     address: str | None = None
+    # SB3 TensorBoard event files under RUN_DIR/tensorboard/<run_id>/; like every executor key,
+    # in no run id and no protocol hash
+    tensorboard: bool = False
+    # fault guards (execution/faults.py): null turns one off; the ES_BENCH_* environment
+    # variables override them; like every executor key, in no run id and no protocol hash
+    stall_timeout_seconds: float | None = Field(
+        default=DEFAULT_STALL_TIMEOUT_SECONDS, gt=0, allow_inf_nan=False
+    )
+    run_timeout_seconds: float | None = Field(default=None, gt=0, allow_inf_nan=False)
+    attempts: int = Field(default=DEFAULT_ATTEMPTS, gt=0, le=MAX_ATTEMPTS, strict=True)
+    checkpoint_every_seconds: float | None = Field(
+        default=DEFAULT_CHECKPOINT_EVERY_SECONDS, ge=0, allow_inf_nan=False
+    )
 
 
 class Protocol(_Model):

@@ -42,6 +42,8 @@ def _generation_ends(seed: int, budget: int) -> tuple[int, ...]:
     ends: list[int] = []
 
     class Ends(BaseCallback):
+        es_bench_per_generation = True  # called where the protocol's callback is: generation ends
+
         def _on_step(self) -> bool:
             ends.append(int(self.model.num_timesteps))
             return self.model.num_timesteps < budget

@@ -1,0 +1,143 @@
+# The paper's claims and how es_bench tests each one. Graded by `es-bench claims`:
+#
+#   es-bench claims campaign/claims.yaml --out campaign/FINDINGS.md
+#
+# run_dir paths are relative to the repository root. `a`/`b` are configuration labels as the
+# tables print them (entry, or entry[key=value] for a grid point), entry names for
+# hyper_sensitive. The tests and the verdicts are defined in docs/reports.md ("Claims files").
+title: "Findings: the paper's claims re-tested"
+rule: |
+  **Grading rule** (written before the runs). A claim is **testable** only where both sides
+  reached the threshold (25% of optimal unless the row says otherwise) in more than half of
+  their seeds within the budget, or, for final-return claims, where both curves flattened (the
+  seed-median return moved by less than 5% of optimal over the last half of the evaluations,
+  above the trivial return); otherwise it is **not testable at this budget**, with the measured
+  cost of a budget that would test it where the row names one, or **not yet run** where its
+  runs are still pending in the store. A testable claim is **confirmed** when the 95% interval
+  of its effect lies on the claim's side of "no difference" (P(sooner) or P(higher) with a
+  Newcombe interval above 0.5; for seed sensitivity, a Brown–Forsythe test at the 5% level and
+  the larger interquartile range on the claimed side), **refuted** when it lies on the other
+  side, and **inconclusive** otherwise. A claim that something does not help is "no effect
+  detected" when the interval includes no difference (weaker than confirmed). Times are
+  compared at the two sides' common horizon; env steps come first, training seconds second
+  (seconds depend on the machine: the evidence column says when runs shared a core).
+
+claims:
+  - id: flappy-es-sooner-than-tuned-dqn
+    paper: ES reaches 25% of optimal on Flappy Bird faster (wall-clock) than DQN (tuned DQN)
+    test: sooner
+    run_dir: campaign/stores/paper-flappy
+    a: es[sigma=0.05]
+    b: dqn_tuned
+    clock: seconds
+  - id: flappy-es-sooner-than-paper-dqn
+    paper: ES reaches 25% of optimal on Flappy Bird faster (wall-clock) than DQN (the paper's DQN)
+    test: sooner
+    run_dir: campaign/stores/paper-flappy
+    a: es[sigma=0.05]
+    b: dqn_paper
+    clock: seconds
+  - id: flappy-pretraining-speeds-up-dqn-short
+    paper: ES pretraining speeds up DQN on Flappy Bird (ES time charged; 200k-step ES phase, exact transfer)
+    test: sooner
+    run_dir: campaign/stores/paper-flappy
+    a: es_dqn[pretrain.timesteps=200000]
+    b: dqn_tuned
+  - id: flappy-pretraining-speeds-up-dqn-plateau
+    paper: ES pretraining speeds up DQN on Flappy Bird (ES time charged; 1M-step ES phase, exact transfer)
+    test: sooner
+    run_dir: campaign/stores/paper-flappy
+    a: es_dqn[pretrain.timesteps=1000000]
+    b: dqn_tuned
+  - id: flappy-pretraining-speeds-up-paper-dqn
+    paper: ES pretraining speeds up DQN on Flappy Bird (the paper's DQN and transfer, 200k-step ES phase)
+    test: sooner
+    run_dir: campaign/stores/paper-flappy
+    a: es_dqn_paper[pretrain.timesteps=200000]
+    b: dqn_paper
+  - id: flappy-dqn-higher-final
+    paper: DQN eventually reaches a higher final return than ES on Flappy Bird
+    test: higher_final
+    run_dir: campaign/stores/paper-flappy
+    a: dqn_tuned
+    b: es[sigma=0.05]
+  - id: flappy-dqn-hyper-sensitive
+    paper: DQN is more sensitive to hyperparameters than ES (Flappy Bird; 3x3 grids, 300k steps)
+    test: hyper_sensitive
+    run_dir: campaign/stores/flappy-tuning
+    a: dqn
+    b: es
+  - id: flappy-dqn-seed-sensitive
+    paper: DQN is more sensitive to random seeds than ES on Flappy Bird
+    test: seed_sensitive
+    run_dir: campaign/stores/paper-flappy
+    a: dqn_tuned
+    b: es[sigma=0.05]
+  - id: breakout-dqn-beats-es
+    paper: DQN outperforms ES on Breakout (pixels; about 30 against ES's plateau)
+    test: higher_final
+    run_dir: leaderboards/stores/lb-breakout
+    a: dqn
+    b: es
+    needed_timesteps: 10_000_000
+    note: The paper trains 10M env steps.
+  - id: breakout-es-plateau-pixels
+    paper: ES plateaus near 1.5 on Breakout (pixels)
+    test: plateau
+    run_dir: leaderboards/stores/lb-breakout
+    a: es
+    value: 1.5
+    needed_timesteps: 25_000_000
+  - id: breakout-es-plateau-ram
+    paper: ES plateaus near 4 on Breakout (RAM)
+    test: plateau
+    run_dir: leaderboards/stores/lb-breakout-ram
+    a: es
+    value: 4
+    needed_timesteps: 25_000_000
+  - id: breakout-pretraining-no-help
+    paper: ES pretraining brings little to no benefit to DQN on Breakout
+    test: sooner
+    run_dir: campaign/stores/breakout
+    a: es_dqn
+    b: dqn
+    expect: no_effect
+    note: No protocol yet; it needs ES->DQN on Breakout at a budget where DQN learns (the paper's 10M steps, about 14 CPU h per DQN seed here).
+  - id: halfcheetah-ppo-sooner
+    paper: PPO reaches the threshold about 20x faster than ES on HalfCheetah
+    test: sooner
+    run_dir: leaderboards/stores/lb-mujoco-halfcheetah
+    a: ppo
+    b: es
+    clock: seconds
+    needed_timesteps: 1_000_000
+    note: Only the direction is tested, not the factor; the paper's PPO ran Brax on an accelerator.
+  - id: hopper-ppo-unstable
+    paper: PPO is inconsistent across seeds on Hopper, ES more stable
+    test: seed_sensitive
+    run_dir: leaderboards/stores/lb-mujoco-hopper
+    a: ppo
+    b: es
+    needed_timesteps: 1_000_000
+  - id: walker-ppo-unstable
+    paper: PPO is inconsistent across seeds on Walker2d, ES more stable
+    test: seed_sensitive
+    run_dir: leaderboards/stores/lb-mujoco-walker2d
+    a: ppo
+    b: es
+    needed_timesteps: 1_000_000
+  - id: halfcheetah-es-stable
+    paper: ES is more stable across seeds than PPO on MuJoCo (HalfCheetah)
+    test: seed_sensitive
+    run_dir: leaderboards/stores/lb-mujoco-halfcheetah
+    a: ppo
+    b: es
+    needed_timesteps: 1_000_000
+  - id: hopper-pretraining-no-help-ppo
+    paper: ES pretraining does not improve PPO's training speed (Hopper)
+    test: sooner
+    run_dir: leaderboards/stores/lb-mujoco-hopper
+    a: es_ppo
+    b: ppo
+    expect: no_effect
+    needed_timesteps: 1_000_000

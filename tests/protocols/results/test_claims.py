@@ -1,0 +1,162 @@
+"""Claims files: every test and verdict of es_bench.protocols.results.claims on a synthetic store.
+
+The synthetic store (tests/support/synthetic_store.py) has, to 25% (return 5), es[sigma=0.01]
+at 20-50 s on all four seeds, es[sigma=0.1] on one seed of four, dqn at 70-100 s on all four;
+final returns 10-40 (es[sigma=0.01]), 0-30 (es[sigma=0.1]), 5-8 (dqn).
+"""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+import scipy.stats as sps
+
+from es_bench.errors import ConfigError
+from es_bench.protocols.results import stats
+from es_bench.protocols.results.claims import (
+    ClaimsFile,
+    grade_claims,
+    load_claims,
+    render_findings,
+    write_findings,
+)
+from es_bench.protocols.store import RunRecord, Store
+from tests.support import synthetic_store
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("claims")
+    synthetic_store.build(root / "store")
+    pending = RunRecord("pending-ppo-0", "ppo seed=0", "ppo", "PPO", 0, 0, {}, None, {"entry": "ppo"})
+    with Store(root / "store") as store:
+        store.register_runs([pending])
+    return root
+
+
+def _spec(*claims: dict) -> ClaimsFile:
+    return ClaimsFile.model_validate({"rule": "the rule", "claims": list(claims)})
+
+
+def _grade(base: Path, **claim: object) -> str:
+    claim = {"id": "c", "paper": "a claim", "run_dir": "store", **claim}
+    (verdict,) = grade_claims(_spec(claim), base)
+    return verdict.verdict
+
+
+def test_sooner_confirmed_and_refuted_by_the_newcombe_interval(base: Path) -> None:
+    # every es[sigma=0.01] seed reaches 25% before every dqn seed: P = 1 with 4 v 4 seeds
+    low, _ = stats.newcombe_interval(1.0, 4, 4)
+    assert low > 0.5
+    assert _grade(base, test="sooner", a="es[sigma=0.01]", b="dqn").startswith("**confirmed** (steps)")
+    assert _grade(base, test="sooner", a="dqn", b="es[sigma=0.01]").startswith("**refuted** (steps)")
+
+
+def test_sooner_is_not_testable_when_a_side_reached_it_in_half_its_seeds_or_less(base: Path) -> None:
+    spec = _spec(
+        {"id": "c", "paper": "p", "test": "sooner", "run_dir": "store", "a": "es[sigma=0.1]", "b": "dqn",
+         "needed_timesteps": 1_000_000}
+    )
+    (v,) = grade_claims(spec, base)
+    assert v.verdict == "not testable at this budget"
+    assert "es[sigma=0.1] reached 25% in at most half of the seeds" in v.measured
+    # the cost of a budget that would test it, from the runs' measured CPU seconds per env step:
+    # 200 CPU s / 100,000 steps = 2 ms a step, x 1M steps x 4 seeds = 8,000 CPU s = 2.222 CPU h
+    assert "es[sigma=0.1] 2.222 CPU h" in v.measured
+
+
+def test_a_no_effect_claim_is_refuted_by_a_confirmed_effect(base: Path) -> None:
+    verdict = _grade(base, test="sooner", a="es[sigma=0.01]", b="dqn", expect="no_effect")
+    assert verdict.startswith("**refuted** (steps)")
+
+
+def test_higher_final(base: Path) -> None:
+    assert _grade(base, test="higher_final", a="es[sigma=0.01]", b="dqn") == "**confirmed**"
+    assert _grade(base, test="higher_final", a="dqn", b="es[sigma=0.01]") == "**refuted**"
+
+
+def test_hyper_sensitive_counts_every_grid_run(base: Path) -> None:
+    spec = _spec(
+        {"id": "c", "paper": "p", "test": "hyper_sensitive", "run_dir": "store", "a": "es", "b": "dqn"}
+    )
+    (v,) = grade_claims(spec, base)
+    assert "es 5/8 (2 configurations), dqn 4/4 (1 configurations)" in v.measured
+    # P(a dqn run reaches it and an es run does not) = (4 x 3 + 0.5 x 4 x 5) / 32 = 0.6875
+    assert "0.69 [" in v.measured
+    low, high = stats.newcombe_interval(0.6875, 4, 8)
+    assert low < 0.5 < high
+    assert v.verdict == "**inconclusive**"
+
+
+def test_seed_sensitive_uses_brown_forsythe(base: Path) -> None:
+    p_value = sps.levene([10, 20, 30, 40], [5, 6, 7, 8], center="median").pvalue
+    expected = "**confirmed**" if p_value < 0.05 else "**inconclusive**"
+    assert _grade(base, test="seed_sensitive", a="es[sigma=0.01]", b="dqn") == expected
+
+
+def test_plateau_needs_a_flat_curve(base: Path) -> None:
+    # the synthetic returns grow linearly to the end: never flat
+    assert _grade(base, test="plateau", a="es[sigma=0.01]", value=40) == "not testable at this budget"
+
+
+def test_pending_runs_and_missing_stores_are_not_yet_run(base: Path) -> None:
+    assert _grade(base, test="sooner", a="ppo", b="dqn") == "not yet run"
+    spec = _spec({"id": "c", "paper": "p", "test": "sooner", "run_dir": "nowhere", "a": "x", "b": "y"})
+    (v,) = grade_claims(spec, base)
+    assert (v.verdict, v.measured) == ("not yet run", "no store at `nowhere` yet")
+
+
+def test_an_unknown_configuration_names_what_the_store_holds(base: Path) -> None:
+    with pytest.raises(ConfigError, match=r"configuration 'es' is not in 'store'; it holds dqn, es\[sigma"):
+        _grade(base, test="sooner", a="es", b="dqn")
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("rule: r\nclaims: [{id: c, paper: p, test: sooner, run_dir: d, a: x}]", "give b"),
+        ("rule: r\nclaims: [{id: c, paper: p, test: fastest, run_dir: d, a: x, b: y}]", "claims.0.test"),
+        ("rule: r\nclaims: [{id: c, paper: p, test: plateau, run_dir: d, a: x}]", "needs the value"),
+        ("rule: [unclosed", "is not valid YAML"),
+    ],
+)
+def test_bad_claims_files_get_one_line(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "claims.yaml"
+    path.write_text(textwrap.dedent(text), encoding="utf-8")
+    with pytest.raises(ConfigError, match=message) as info:
+        load_claims(path)
+    assert "\n" not in str(info.value)
+
+
+def test_the_page_holds_the_rule_and_a_row_per_claim_and_is_deterministic(base: Path, tmp_path: Path) -> None:
+    claims = tmp_path / "claims.yaml"
+    claims.write_text(
+        "rule: Written before the runs.\nclaims:\n"
+        "  - {id: a, paper: ES sooner, test: sooner, run_dir: store, a: 'es[sigma=0.01]', b: dqn}\n"
+        "  - {id: b, paper: DQN higher, test: higher_final, run_dir: store, a: dqn, b: 'es[sigma=0.01]'}\n",
+        encoding="utf-8",
+    )
+    first = write_findings(claims, tmp_path / "FINDINGS.md", base).read_text(encoding="utf-8")
+    second = render_findings(load_claims(claims), grade_claims(load_claims(claims), base))
+    assert first == second
+    assert "Written before the runs." in first
+    rows = [line for line in first.splitlines() if line.startswith("| ")]
+    assert [r.split(" | ")[0] for r in rows] == ["| #", "| 1", "| 2"]
+    assert "| ES sooner |" in first and "| DQN higher |" in first
+
+
+def test_the_cli_prints_the_page_and_refuses_a_directory_for_out(base: Path, tmp_path: Path, capsys) -> None:
+    from es_bench.cli.main import main
+
+    claims = tmp_path / "claims.yaml"
+    claims.write_text(
+        "rule: R.\nclaims:\n"
+        "  - {id: a, paper: P, test: sooner, run_dir: store, a: dqn, b: 'es[sigma=0.01]'}\n",
+        encoding="utf-8",
+    )
+    assert main(["claims", str(claims), "--base", str(base)]) == 0
+    assert "| 1 | P |" in capsys.readouterr().out
+    assert main(["claims", str(claims), "--base", str(base), "--out", str(tmp_path)]) == 2
+    assert "is a directory; give a file" in capsys.readouterr().err
