@@ -3,7 +3,8 @@
 :func:`record_video` plays episodes of an env with ``render_mode="rgb_array"`` and records them
 with Gymnasium's :class:`~gymnasium.wrappers.RecordVideo` into one ``.mp4`` (or ``.gif``) file,
 at the env's ``metadata["render_fps"]`` (7.5 for ``FlappyBird-v0``: one frame per agent step of
-4 game frames at 30 fps, so the video plays at the game's speed). :func:`record_run_video` does
+4 game frames at 30 fps, so the video plays at the game's speed; 15 for es_bench's Breakout
+envs: 4 frames of the 60 Hz Atari per step). :func:`record_run_video` does
 the same for the model a protocol run saved (``save_models: true``), with the run's env and
 evaluation env kwargs.
 

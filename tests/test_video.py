@@ -92,6 +92,17 @@ def test_a_saved_model_video_is_written(saved, algo, tmp_path):
     assert abs(frames - (sum(rec.episode_lengths) + 2)) <= 1
 
 
+def test_a_breakout_video_plays_in_real_time(tmp_path):
+    """One frame per agent step of 4 frames at 60 Hz: 15 fps (ALE's own metadata says 30)."""
+    _moviepy()
+    pytest.importorskip("ale_py")
+    out = tmp_path / "breakout.mp4"
+    rec = record_video(lambda obs: 1, "es_bench/BreakoutRAM-v0", out, max_steps=6)
+    assert rec.fps == 15 and rec.episode_lengths == [6]
+    fps, _ = _frames(out)
+    assert fps == pytest.approx(15)
+
+
 def test_a_policy_video_as_gif_with_a_step_cap(tmp_path):
     _moviepy()
     out = tmp_path / "flap.gif"

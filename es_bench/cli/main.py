@@ -147,6 +147,18 @@ def machine_error(exc: BaseException) -> str | None:
     return None
 
 
+def close_progress() -> None:
+    """Close any progress display still open, so that a last message starts on a clean line.
+
+    ``es-bench run`` closes its display as the error or Ctrl-C unwinds; this makes sure of it
+    (bars cleared, the cursor below the protocol bar) without importing the run machinery
+    where no display was ever made.
+    """
+    progress = sys.modules.get("es_bench.protocols.execution.progress")
+    if progress is not None:
+        progress.close_open_displays()
+
+
 def _dispatch(args: argparse.Namespace) -> int:
     """Run the subcommand ``args`` names and return its exit code."""
     from es_bench.cli import commands
@@ -198,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _dispatch(args)
     except EsBenchError as exc:
+        close_progress()
         print(f"es-bench: error: {_one_line(str(exc))}", file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:  # `es-bench ... | head`: the reader left; stay quiet
@@ -205,11 +218,13 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(devnull, sys.stdout.fileno())
         return EXIT_OK
     except KeyboardInterrupt:
+        close_progress()  # the bars first: the message goes below them, not over one
         print("es-bench: interrupted; rerun the same command to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:  # never a traceback: the machine's state, or a bug to report
         if os.environ.get(DEBUG_VARIABLE, "") not in ("", "0"):
             raise
+        close_progress()
         message = machine_error(exc)
         if message is not None:
             print(f"es-bench: error: {_one_line(message)}", file=sys.stderr)

@@ -258,7 +258,7 @@ def test_bad_options_are_one_line_errors(option):
 
 def test_workers_the_cluster_cannot_place_do_not_block_training(ray_cluster, reference):
     # 2 CPUs, 1.5 per worker: only one of the two actors can start; it evaluates both slices.
-    model = _model("ray", 2, num_cpus_per_worker=1.5, startup_timeout_s=10)
+    model = _model("ray", 2, num_cpus_per_worker=1.5, startup_timeout_s=20)  # slack for a loaded machine
     try:
         with pytest.warns(RuntimeWarning, match="1 of 2 Ray ES workers did not start"):
             model._get_backend()

@@ -96,6 +96,22 @@ def test_one_agent_step_advances_the_emulator_exactly_four_frames(env_id):
         assert info["episode_frame_number"] == frame_number(env)
 
 
+@pytest.mark.parametrize("env_id", IDS)
+def test_render_fps_is_one_frame_per_agent_step_of_the_60_hz_emulator(env_id):
+    """A video of one frame per agent step (4 frames at 60 Hz) plays in real time at 15 fps."""
+    env = gym.make(env_id, render_mode="rgb_array")
+    assert env.metadata["render_fps"] == 15  # what RecordVideo and `es-bench video` write at
+    assert env.unwrapped.metadata["render_fps"] == 30  # ALE's own value: double speed
+    env.reset(seed=0)
+    for _ in range(2):
+        before = frame_number(env)
+        env.step(0)
+        assert frame_number(env) - before == 60 // env.metadata["render_fps"]  # frames per video frame
+        assert env.render().shape == (210, 160, 3)
+    one = AlePreprocessing(AtariEnv("breakout", obs_type="ram", frameskip=1), frame_skip=3)
+    assert one.metadata["render_fps"] == 20 and AtariEnv.metadata["render_fps"] == 30  # untouched
+
+
 def test_frame_skip_inside_ale_is_rejected():
     with pytest.raises(ValueError, match="skipped twice"):
         AlePreprocessing(AtariEnv("breakout", obs_type="grayscale", frameskip=4))

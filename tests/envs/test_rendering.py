@@ -153,9 +153,20 @@ def test_rgb_array_starts_no_audio_and_no_display():
         venv = gym.make_vec("FlappyBird-v0", num_envs=2, render_mode="rgb_array")
         venv.reset(seed=0)
         frames = venv.render()
+        breakout = None
+        try:
+            import ale_py  # noqa: F401
+        except ImportError:
+            pass
+        else:  # ALE turns on its SDL sound and screen for "human" only
+            atari = gym.make("es_bench/BreakoutRAM-v0", render_mode="rgb_array")
+            atari.reset(seed=0)
+            ale = atari.unwrapped.ale
+            breakout = [list(atari.render().shape), ale.getBool("sound"), ale.getBool("display_screen")]
         import pygame
         print(json.dumps({"shape": list(frame.shape), "n": len(frames), "mixer": pygame.mixer.get_init(),
-                          "display": pygame.display.get_init(), "font": pygame.font.get_init()}))
+                          "display": pygame.display.get_init(), "font": pygame.font.get_init(),
+                          "breakout": breakout}))
     """
     unset = {"SDL_AUDIODRIVER", "SDL_VIDEODRIVER", "DISPLAY", "PYGAME_HIDE_SUPPORT_PROMPT"}
     proc = _run(code, {k: v for k, v in os.environ.items() if k not in unset})
@@ -163,4 +174,6 @@ def test_rgb_array_starts_no_audio_and_no_display():
     assert "ALSA" not in proc.stderr and "XDG_RUNTIME_DIR" not in proc.stderr, proc.stderr
     assert "pygame" not in proc.stdout.lower().split("{")[0]  # no "Hello from the pygame community"
     out = json.loads(proc.stdout.strip().splitlines()[-1])
+    breakout = out.pop("breakout")
     assert out == {"shape": list(FRAME_SHAPE), "n": 2, "mixer": None, "display": False, "font": True}
+    assert breakout in (None, [[210, 160, 3], False, False])  # None: ale-py is not installed

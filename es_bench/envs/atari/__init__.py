@@ -12,7 +12,9 @@ Wrapper stack of ``gym.make("es_bench/Breakout-v0")``, from the emulator outward
 2. :class:`AlePreprocessing` (``frame_skip=4, noop_max=30, fire_reset=True``): each agent step
    repeats the action for exactly 4 emulator frames (rewards summed) and returns the pixel-wise
    max of the last two frames, resized to 84x84 with area interpolation; reset presses FIRE and
-   waits a random number of no-op frames. Adds ``info["raw_reward"]`` and ``info["raw_score"]``.
+   waits a random number of no-op frames. Adds ``info["raw_reward"]`` and ``info["raw_score"]``,
+   and sets ``metadata["render_fps"]`` to 15 (one rendered frame per agent step of 4 frames of
+   the 60 Hz Atari; ALE's own 30 would play videos at double speed).
 3. ``gymnasium.wrappers.FrameStackObservation(stack_size=4, padding_type="zero")``: observation
    ``Box(0, 255, (4, 84, 84), uint8)``, channel-first, oldest frame first, zero frames before
    the first one, exactly as ALE's ``AtariVectorEnv`` returns it.

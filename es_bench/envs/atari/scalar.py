@@ -26,6 +26,7 @@ from es_bench.envs.atari.settings import (
     check_common,
     check_int,
     import_ale_py,
+    render_fps,
 )
 
 
@@ -46,6 +47,9 @@ class AlePreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
     - info: ``raw_reward`` (this step's unclipped game reward) and ``raw_score`` (the unclipped
       game score of the episode so far), plus ALE's ``lives``, ``episode_frame_number`` and
       ``frame_number``.
+    - ``metadata["render_fps"]``: 60 / ``frame_skip`` (15), as a rendered frame is the screen
+      after an agent step of ``frame_skip`` frames of the 60 Hz emulator, so a video of one
+      frame per step (``gymnasium.wrappers.RecordVideo``, ``es-bench video``) plays in real time.
 
     Episodes end only at game over (no life-loss termination).
 
@@ -93,6 +97,7 @@ class AlePreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
         check_int("screen_size", screen_size, 1)
         self.frame_skip = frame_skip
         self.noop_max = noop_max
+        self.metadata = {**env.metadata, "render_fps": render_fps(frame_skip)}
         self._ram = len(shape) == 1
         self._fire = bool(fire_reset) and "FIRE" in env.unwrapped.get_action_meanings()
         action = import_ale_py().Action

@@ -17,6 +17,7 @@ BREAKOUT_ID = "es_bench/Breakout-v0"
 BREAKOUT_RAM_ID = "es_bench/BreakoutRAM-v0"
 GAME = "breakout"
 FRAME_SKIP = 4
+EMULATOR_FPS = 60  # the Atari 2600 (NTSC) draws 60 frames a second
 SCREEN_SIZE = 84
 STACK_SIZE = 4
 NOOP_MAX = 30
@@ -26,6 +27,18 @@ RAM_SIZE = 128
 
 HUMAN_SCORE = 30.5
 GAME_MAX_SCORE = 864.0  # two walls of 432 points; the game ends after the second
+
+
+def render_fps(frame_skip: int = FRAME_SKIP) -> int | float:
+    """Rendered frames per second: one frame per agent step, which plays ``frame_skip`` emulator frames.
+
+    The emulator runs at :data:`EMULATOR_FPS` (60) frames per second, so at the frame skip of 4
+    a video of one frame per agent step plays in real time at 15 frames per second (ALE's
+    ``AtariEnv`` says 30, which would play it at double speed). An ``int`` where the division
+    is exact, as for ``FlappyBird-v0``.
+    """
+    fps = EMULATOR_FPS / frame_skip
+    return int(fps) if fps.is_integer() else fps
 
 
 def import_ale_py(env_id: str = BREAKOUT_ID) -> ModuleType:

@@ -52,7 +52,8 @@ class PolicyEvaluator:
     """Plays ``episodes`` evaluation episodes in lockstep on a dedicated vector env.
 
     Args:
-        env_id: Gymnasium id.
+        env_id: Gymnasium id as the protocol writes it (made as
+            :func:`~es_bench.protocols.study.envs.make_id` of it).
         env_kwargs: ``gym.make`` kwargs of the evaluation env.
         episodes: Episodes per evaluation (one sub-env each).
         deterministic: Passed to ``model.predict``.
@@ -72,11 +73,13 @@ class PolicyEvaluator:
     ) -> None:
         import gymnasium as gym
 
+        from es_bench.protocols.study.envs import make_id
+
         self.episodes = episodes
         self.deterministic = deterministic
         self.max_episode_steps = max_episode_steps
         self.seed = seed
-        self.envs = gym.make_vec(env_id, num_envs=episodes, **env_kwargs)
+        self.envs = gym.make_vec(make_id(env_id), num_envs=episodes, **env_kwargs)
 
     def close(self) -> None:
         """Close the evaluation env."""

@@ -50,6 +50,8 @@ from es_bench.protocols.store import (
     ThresholdRecord,
 )
 from es_bench.protocols.study import algorithm_names as algos
+from es_bench.protocols.study import model_build
+from es_bench.protocols.study.model_build import model_kwargs, pretrained_kwargs
 from es_bench.protocols.study.plan import PretrainSpec, RunSpec
 
 #: ``learn(total_timesteps=...)`` when a phase has only a seconds budget.
@@ -287,24 +289,15 @@ def _obs_transform_of(model: Any) -> Any:
     return None if venv is None else venv.normalize_obs
 
 
-def _train_env(env_id: str, env_kwargs: dict[str, Any], n_envs: int, seed: int, vec_norm: Any):
-    """The SB3 training VecEnv: ``make_sb3_vec_env`` (native vector env where exact), VecNormalize'd if asked.
+def _guard_observations(venv: Any) -> Any:
+    """``venv`` under :class:`~es_bench.protocols.execution.obs_guard.FiniteObservations` (NaN/inf refused).
 
-    On an env of ``es_bench.envs.sb3_vec_env.EXACT_NATIVE_ENV_IDS`` (FlappyBird-v0) all sub-envs
-    step in one NumPy call, with bit for bit the results of SB3's ``make_vec_env``, which every
-    other env gets. Under VecNormalize, :class:`~es_bench.protocols.execution.obs_guard.FiniteObservations`
-    refuses NaN/inf observations (it passes everything else through unchanged).
+    The ``env_wrapper`` of every SB3 training VecEnv of a run, applied under VecNormalize; it
+    passes everything else through unchanged.
     """
-    from es_bench.envs.sb3_vec_env import make_sb3_vec_env  # imports SB3: built lazily
-    from es_bench.protocols.execution.obs_guard import FiniteObservations
+    from es_bench.protocols.execution.obs_guard import FiniteObservations  # imports SB3: lazily
 
-    raw = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
-    venv = FiniteObservations(raw)
-    if vec_norm is not None:
-        from stable_baselines3.common.vec_env import VecNormalize
-
-        venv = VecNormalize(venv, **vec_norm)
-    return venv
+    return FiniteObservations(venv)
 
 
 def build_model(
@@ -318,13 +311,14 @@ def build_model(
     n_envs: int = 1,
     vec_normalize: dict[str, Any] | None = None,
 ) -> Any:
-    """Build an (untrained) model.
+    """Build an (untrained) model as a run does: :func:`es_bench.protocols.study.model_build.build_model`.
 
     ESAlgo gets the env id (or its ``EnvSpec`` with the env kwargs) and builds its
     population's vector env itself; SB3 algorithms get a seeded VecEnv
     (:func:`es_bench.envs.sb3_vec_env.make_sb3_vec_env`: the env's native vector env in one NumPy
     call where it matches the scalar env bit for bit, else ``make_vec_env``'s DummyVecEnv),
-    wrapped in VecNormalize if asked.
+    observations guarded against NaN/inf (:func:`_guard_observations`), wrapped in VecNormalize
+    if asked. ``validate`` builds the same model with the same function.
 
     Args:
         algo: Algorithm name.
@@ -337,24 +331,26 @@ def build_model(
         n_envs: SB3 VecEnv size.
         vec_normalize: VecNormalize kwargs, or None.
     """
-    cls = algos.resolve_algorithm(algo)
-    env = _model_env(algo, env_id, env_kwargs, n_envs, seed, vec_normalize)
-    return cls(policy, env, seed=seed, verbose=0, **kwargs)
+    return model_build.build_model(
+        algo,
+        policy,
+        env_id,
+        env_kwargs,
+        kwargs,
+        seed=seed,
+        n_envs=n_envs,
+        vec_normalize=vec_normalize,
+        env_wrapper=_guard_observations,
+    )
 
 
 def _model_env(
     algo: str, env_id: str, env_kwargs: dict[str, Any], n_envs: int, seed: int, vec_normalize: Any
 ) -> Any:
-    """What a model of ``algo`` is built on: an env id or ``EnvSpec`` for ESAlgo, a VecEnv for SB3."""
-    if algos.canonical_name(algo) == "ESAlgo":
-        import gymnasium as gym
-
-        if not env_kwargs:
-            return env_id
-        probe = gym.make(env_id, **env_kwargs)  # its spec holds the kwargs: lanes built from it
-        probe.close()
-        return probe.spec
-    return _train_env(env_id, env_kwargs, n_envs, seed, vec_normalize)
+    """What a run builds a model of ``algo`` on (``model_build.model_env``, observations guarded)."""
+    return model_build.model_env(
+        algo, env_id, env_kwargs, n_envs, seed, vec_normalize, env_wrapper=_guard_observations
+    )
 
 
 def _restore(spec: RunSpec, ckpt: Checkpoint) -> Any:
@@ -366,14 +362,6 @@ def _restore(spec: RunSpec, ckpt: Checkpoint) -> Any:
         algo, env_kwargs = spec.algo, spec.env_kwargs
     env = _model_env(algo, spec.env_id, env_kwargs, spec.n_envs, spec.seed, None)
     return checkpoints.load_model(ckpt, algos.resolve_algorithm(algo), env)
-
-
-def _kwargs(hyperparams: dict[str, Any], policy_kwargs: dict[str, Any]) -> dict[str, Any]:
-    kwargs = algos.resolve_kwargs(hyperparams)
-    pk = algos.resolve_kwargs(policy_kwargs)
-    if pk:
-        kwargs["policy_kwargs"] = pk
-    return kwargs
 
 
 def _learn(model: Any, max_steps: int | None, callback: Any, resumed: bool = False) -> str:
@@ -419,7 +407,7 @@ def _pretrain(
             pre.policy,
             spec.env_id,
             pre.env_kwargs,
-            _kwargs(pre.hyperparams, pre.policy_kwargs),
+            model_kwargs(pre.hyperparams, pre.policy_kwargs),
             seed=spec.seed,
         )
         if spec.eval["at_start"]:
@@ -439,14 +427,9 @@ def _transfer(spec: RunSpec, pre: PretrainSpec, es: Any) -> tuple[Any, int]:
     """
     from es_bench.algos import transfer
 
-    kwargs = algos.resolve_kwargs(spec.hyperparams)
-    if spec.algo == "DQN" and pre.fine_tune_defaults:
-        kwargs = transfer.pretrained_dqn_kwargs(es, **kwargs)
-    policy_kwargs = {
-        **transfer.transfer_policy_kwargs(es, spec.algo),
-        **algos.resolve_kwargs(spec.policy_kwargs),
-    }
-    kwargs["policy_kwargs"] = policy_kwargs
+    kwargs = pretrained_kwargs(
+        es, spec.algo, spec.hyperparams, spec.policy_kwargs, fine_tune_defaults=pre.fine_tune_defaults
+    )
     model = build_model(
         spec.algo,
         spec.policy,
@@ -502,7 +485,7 @@ def _start_training(
         spec.policy,
         spec.env_id,
         spec.env_kwargs,
-        _kwargs(spec.hyperparams, spec.policy_kwargs),
+        model_kwargs(spec.hyperparams, spec.policy_kwargs),
         seed=spec.seed,
         n_envs=spec.n_envs,
         vec_normalize=spec.vec_normalize,

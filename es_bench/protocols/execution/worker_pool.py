@@ -70,6 +70,32 @@ def _die_with_parent() -> None:
         pass
 
 
+def _start_without_ctrl_c(process: Any) -> None:
+    """Start a worker process with SIGINT blocked, as the worker inherits it (see :func:`_ignore_ctrl_c`).
+
+    A Ctrl-C in the terminal goes to the whole process group: the master handles it (it kills
+    the workers; their runs resume in the next ``es-bench run``), and a worker must not print a
+    ``KeyboardInterrupt`` traceback over the progress bars, not even while it still imports its
+    modules. Blocked, not ignored, in the master: a Ctrl-C during the start is delivered to it
+    right after.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
+        process.start()
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        process.start()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _ignore_ctrl_c() -> None:
+    """In a worker: ignore SIGINT (Ctrl-C is the master's), then unblock it (it was blocked at the start)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def _put(event: dict[str, Any]) -> None:
     if _CONN is not None:
         _CONN.send(("event", event))
@@ -96,6 +122,7 @@ def _worker_main(conn: Any, threads: int) -> None:
     """A worker process: run what the master sends, send back its events and outcome, until told to stop."""
     global _CONN
     _die_with_parent()
+    _ignore_ctrl_c()
     _CONN = conn
     set_threads(threads)
     while True:
@@ -180,7 +207,7 @@ class _Worker:
         self.conn, child = ctx.Pipe()
         # not a daemon: an ES run's processes backend starts processes of its own
         self.process = ctx.Process(target=_worker_main, args=(child, threads), name="es-bench-worker")
-        self.process.start()
+        _start_without_ctrl_c(self.process)
         child.close()
         self.task: _Task | None = None
         self.submitted = 0.0

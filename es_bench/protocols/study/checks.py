@@ -28,6 +28,12 @@ from pydantic import ValidationError
 
 from es_bench.errors import ConfigError, EsBenchError
 from es_bench.protocols.study import algorithm_names as algos
+from es_bench.protocols.study.model_build import (
+    EnvBuildError,
+    build_model,
+    model_kwargs,
+    pretrained_kwargs,
+)
 from es_bench.protocols.study.plan import (
     GRID_ROOTS,
     apply_grid_point,
@@ -114,9 +120,10 @@ def check_threshold(loaded: LoadedProtocol) -> None:
     if p.threshold.reference is not None:
         return
     from es_bench.envs import reference_scores
+    from es_bench.protocols.study.envs import make_id
 
     try:
-        reference_scores(p.env.id)
+        reference_scores(make_id(p.env.id))  # es_bench's env's, as resolve_thresholds takes them
     except EsBenchError:
         raise loaded.error(
             ("threshold", "reference"),
@@ -409,7 +416,8 @@ net takes gigabytes before the first step; no protocol of this benchmark comes n
 def check_models(loaded: LoadedProtocol) -> None:
     """Build every entry's model on its env, with its hyperparameters, untrained, then discard it.
 
-    This is what each run does first (``build_model`` in ``es_bench.protocols.execution``), so
+    This is what each run does first (:func:`~es_bench.protocols.study.model_build.build_model`,
+    which runs call too), so
     bad values (``sigma: -0.1``, ``population_size: 0``), unknown env kwargs and a missing
     optional engine fail here, with the message the run would record, instead of in every
     run. The evaluation env is made once (one sub-env); models are built on at most
@@ -496,23 +504,17 @@ def _check_eval_env(loaded: LoadedProtocol) -> None:
     """Make the env (with ``env.kwargs``) and the evaluation env (with ``eval_kwargs``), one sub-env each."""
     import gymnasium as gym
 
+    from es_bench.protocols.study.envs import make_id
+
     env = loaded.protocol.env
     tries = [(("env", "kwargs") if env.kwargs else ("env", "id"), env.kwargs)]
     if env.eval_kwargs:
         tries.append((("env", "eval_kwargs"), {**env.kwargs, **env.eval_kwargs}))
     for loc, kwargs in tries:
         try:
-            gym.make_vec(env.id, num_envs=1, **kwargs).close()  # as the PolicyEvaluator makes it
+            gym.make_vec(make_id(env.id), num_envs=1, **kwargs).close()  # as the PolicyEvaluator makes it
         except Exception as exc:  # whatever a run would meet
             raise loaded.error(loc, _env_problem(env.id, kwargs, exc)) from None
-
-
-class _EnvBuildError(Exception):
-    """Making a model's training env failed (``cause`` is what a run would record)."""
-
-    def __init__(self, cause: BaseException) -> None:
-        super().__init__(str(cause))
-        self.cause = cause
 
 
 class _PretrainBuildError(Exception):
@@ -543,7 +545,7 @@ def _check_build(
             _build_entry(loaded.protocol, resolved, _kwargs(resolved), es_models, built)
     except _PretrainBuildError as exc:
         raise _pretrain_error(loaded, name, resolved, exc.cause) from None
-    except _EnvBuildError as exc:
+    except EnvBuildError as exc:
         loc = _env_loc(loaded, name, resolved, grid_key)
         kwargs = {**loaded.protocol.env.kwargs, **resolved.env_kwargs}
         raise loaded.error(loc, _env_problem(loaded.protocol.env.id, kwargs, exc.cause)) from None
@@ -614,58 +616,12 @@ def _blamed(base: tuple, entry: AlgorithmEntry, point: dict[str, Any], message: 
 
 def _kwargs(entry: AlgorithmEntry, hyperparams: dict[str, Any] | None = None) -> dict[str, Any]:
     """Constructor kwargs as a run resolves them (``policy_kwargs`` inside when given)."""
-    kwargs = algos.resolve_kwargs(entry.hyperparams if hyperparams is None else hyperparams)
-    pk = algos.resolve_kwargs(entry.policy_kwargs)
-    if pk:
-        kwargs["policy_kwargs"] = pk
-    return kwargs
+    return model_kwargs(entry.hyperparams if hyperparams is None else hyperparams, entry.policy_kwargs)
 
 
-def build_model(
-    algo: str,
-    policy: str,
-    env_id: str,
-    env_kwargs: dict[str, Any],
-    kwargs: dict[str, Any],
-    *,
-    seed: int,
-    n_envs: int = 1,
-    vec_normalize: dict[str, Any] | None = None,
-) -> Any:
-    """Build an untrained model as a run does (``es_bench.protocols.execution.single_run.build_model``).
-
-    ESAlgo gets the env id (or a ``gym.make`` env when there are env kwargs); SB3 algorithms a
-    seeded ``make_sb3_vec_env`` VecEnv, VecNormalize'd if asked. Built on the CPU unless
-    ``kwargs`` names a device, so that a check never waits for a GPU.
-
-    Raises:
-        _EnvBuildError: If the training env cannot be made (its cause is the run's error).
-        Exception: Whatever the constructor raises.
-    """
-    import gymnasium as gym
-
-    from es_bench.envs.sb3_vec_env import make_sb3_vec_env
-
-    cls = algos.resolve_algorithm(algo)
-    if "device" not in kwargs and "device" in algos.constructor_parameters(cls)[0]:
-        kwargs = {**kwargs, "device": "cpu"}
-    try:
-        if algos.canonical_name(algo) == ES_ALGO:
-            env: Any = gym.make(env_id, **env_kwargs) if env_kwargs else env_id
-        else:
-            env = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
-            if vec_normalize is not None:
-                from stable_baselines3.common.vec_env import VecNormalize
-
-                env = VecNormalize(env, **vec_normalize)
-    except Exception as exc:
-        raise _EnvBuildError(exc) from exc
-    try:
-        return cls(policy, env, seed=seed, verbose=0, **kwargs)
-    except BaseException:
-        if not isinstance(env, str):
-            env.close()
-        raise
+#: How a check builds a model unlike a run: on the CPU unless the hyperparameters name a device
+#: (a check never waits for a GPU), env failures as ``EnvBuildError``, no env left open.
+_CHECK_BUILD = dict(default_device="cpu", wrap_env_errors=True, close_on_failure=True)
 
 
 def _build_entry(
@@ -683,12 +639,12 @@ def _build_entry(
         vec_normalize=None if entry.vec_normalize is None else entry.vec_normalize.model_dump(),
     )
     if entry.algo != ES_ALGO:
-        model = build_model(**args)
+        model = build_model(**args, **_CHECK_BUILD)
         built.append(model)
         return model
     key = repr(sorted(args.items()))
     if key not in es_models:
-        es_models[key] = build_model(**args)
+        es_models[key] = build_model(**args, **_CHECK_BUILD)
     return es_models[key]
 
 
@@ -702,17 +658,13 @@ def _build_pretrained(
     src = p.algorithms[pre.source]
     try:
         es = _build_entry(p, src, _kwargs(src, {**src.hyperparams, **pre.hyperparams}), es_models, built)
-    except _EnvBuildError:
+    except EnvBuildError:
         raise
     except Exception as exc:  # the ES phase: its own message
         raise _PretrainBuildError(exc) from exc
-    kwargs = algos.resolve_kwargs(entry.hyperparams)
-    if entry.algo == "DQN" and pre.fine_tune_defaults:
-        kwargs = transfer.pretrained_dqn_kwargs(es, **kwargs)
-    kwargs["policy_kwargs"] = {
-        **transfer.transfer_policy_kwargs(es, entry.algo),
-        **algos.resolve_kwargs(entry.policy_kwargs),
-    }
+    kwargs = pretrained_kwargs(
+        es, entry.algo, entry.hyperparams, entry.policy_kwargs, fine_tune_defaults=pre.fine_tune_defaults
+    )
     model = _build_entry(p, entry, kwargs, es_models, built)
     getattr(transfer, TRANSFER_TARGETS[entry.algo])(es, model, **pre.transfer)
 

@@ -262,8 +262,9 @@ def _reference(protocol: Protocol) -> tuple[float, float, float | None]:
     if ref is not None:
         return ref.random, ref.optimal, ref.trivial
     from es_bench.envs import reference_scores
+    from es_bench.protocols.study.envs import make_id
 
-    scores = reference_scores(protocol.env.id)
+    scores = reference_scores(make_id(protocol.env.id))  # es_bench's env's, not another package's
     trivial = scores.trivial if math.isfinite(scores.trivial) else None
     return scores.random, scores.optimal, trivial
 
