@@ -161,7 +161,6 @@ def test_zoo_esalgo_load_takes_rl_zoo3s_seed(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------- end to end
-@pytest.mark.slow  # about 6 CPU seconds, most of it importing rl_zoo3 in the subprocess
 def test_train_es_through_the_zoo_saves_a_model_esalgo_loads(tmp_path: Path) -> None:
     _zoo("train", "--algo", "es", "--env", "FlappyBird-v0", "-n", "300", "--seed", "0",
          "--eval-freq", "-1", "--log-interval", "-2", "-f", str(tmp_path / "logs"), cwd=tmp_path)
@@ -178,7 +177,7 @@ def test_train_es_through_the_zoo_saves_a_model_esalgo_loads(tmp_path: Path) -> 
 
 
 @pytest.mark.slow
-def test_enjoy_record_video_and_optimize_es_through_the_zoo(tmp_path: Path) -> None:
+def test_enjoy_and_record_video_of_es_through_the_zoo(tmp_path: Path) -> None:
     logs = str(tmp_path / "logs")
     _zoo("train", "--algo", "es", "--env", "FlappyBird-v0", "-n", "2000", "--seed", "0",
          "--eval-freq", "500", "--save-freq", "500", "--eval-episodes", "2", "-f", logs, cwd=tmp_path)
@@ -190,6 +189,9 @@ def test_enjoy_record_video_and_optimize_es_through_the_zoo(tmp_path: Path) -> N
     _zoo("record_video", "--algo", "es", "--env", "FlappyBird-v0", "-f", logs, "-n", "50",
          "-o", str(tmp_path / "videos"), cwd=tmp_path)
     assert list((tmp_path / "videos").glob("*.mp4"))
+
+
+def test_optimize_es_through_the_zoo(tmp_path: Path) -> None:
     out = _zoo("train", "--algo", "es", "--env", "FlappyBird-v0", "-n", "2000", "-optimize",
                "--n-trials", "2", "--n-evaluations", "2", "--eval-episodes", "2", "--no-optim-plots",
                "--seed", "0", "-f", str(tmp_path / "opt"), cwd=tmp_path).stdout

@@ -10,6 +10,7 @@ the same bits as an uninterrupted one.
 from __future__ import annotations
 
 import random
+import shutil
 import time
 
 import pytest
@@ -81,6 +82,16 @@ def _finished(out) -> dict[str, tuple]:
         return {}
 
 
+def _finished_in_a_copy(out, dest) -> set[str]:
+    """Finished runs in a copy of ``store.sqlite`` alone (no ``-wal``/``-shm``), taken now."""
+    source = out / "store.sqlite"
+    if not source.exists():
+        return set()
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(source, dest / "store.sqlite")
+    return set(_finished(dest))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_ten_kills_then_resume_lose_nothing_and_change_nothing(tmp_path, jobs, capsys):
@@ -107,7 +118,9 @@ def test_ten_kills_then_resume_lose_nothing_and_change_nothing(tmp_path, jobs, c
         else:
             finish(proc)
         moments.append(round(delay, 1))  # seconds after the session began
+        copied = _finished_in_a_copy(out, tmp_path / f"copy-{i}")  # what `cp store.sqlite` keeps
         now = _finished(out)
+        assert set(now) <= copied, f"a copy of store.sqlite alone lost finished runs {set(now) - copied}"
         for run_id, state in seen.items():  # a finished run is never touched again
             assert now.get(run_id) == state, f"finished run {run_id} changed after a kill"
         seen = now
