@@ -272,7 +272,7 @@ def _pair_evidence(ra: Results, ga: Sequence[Group], rb: Results, gb: Sequence[G
 
 
 def _budget(results: Results, group: Group) -> str:
-    return f"budget {budget_text(results.protocol, group.entry)}"
+    return f"budget {budget_text(results.protocol, group.entry, group.grid_point)}"
 
 
 def _cost(claim: Claim, groups: Sequence[Group]) -> str:
@@ -296,7 +296,23 @@ def _cost(claim: Claim, groups: Sequence[Group]) -> str:
 
 # ----------------------------------------------------------------------------- tests
 def _pending(claim: Claim, sides: Sequence[tuple[Results, Sequence[Group]]]) -> Verdict | None:
+    """``not yet run`` while a side has no finished run or runs still to run.
+
+    Part of a configuration's seeds is never graded: the rule reads all of them.
+    """
     for results, groups in sides:
+        waiting = [r for g in groups for r in g.unfinished if r.status != "failed"]
+        if waiting and any(g.runs for g in groups):
+            done = sum(len(g.runs) for g in groups)
+            label = ", ".join(g.label for g in groups[:3]) + (" ..." if len(groups) > 3 else "")
+            return Verdict(
+                claim,
+                "not yet run",
+                f"{label}: {done} of {done + len(waiting)} runs finished in `{results.name}`; "
+                "graded once all have",
+                f"`{results.name}` (`{results.protocol_name}`): rerun the protocol on the directory "
+                "to finish them",
+            )
         if not any(g.runs for g in groups):
             waiting = sum(len(g.unfinished) for g in groups)
             label = ", ".join(g.label for g in groups[:3]) + (" ..." if len(groups) > 3 else "")

@@ -124,7 +124,7 @@ def _rows(results: Sequence[Results], with_resolution: bool) -> list[list[str]]:
                 str(rank),
                 s.group.label,
                 f"`{result.protocol_name}`",
-                budget_text(result.protocol, s.group.entry),
+                budget_text(result.protocol, s.group.entry, s.group.grid_point),
                 str(len(s.group.runs)),
                 s.final_return.format(),
                 *_time_cells(s),

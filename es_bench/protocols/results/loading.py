@@ -185,12 +185,14 @@ def _budget_parts(budget: Any) -> list[str]:
     return parts
 
 
-def budget_text(protocol: Mapping[str, Any], entry: str) -> str:
+def budget_text(protocol: Mapping[str, Any], entry: str, grid_point: Mapping[str, Any] | None = None) -> str:
     """Describe an entry's training budget, including any charged ES pretraining.
 
     Args:
         protocol: The resolved protocol.
         entry: The algorithm entry.
+        grid_point: The configuration's grid values: ``budget.*`` and ``pretrain.*`` keys
+            (e.g. ``pretrain.timesteps``) override the entry's.
 
     Returns:
         E.g. ``"1,000,000 steps"``, ``"1,000,000 steps or 3600 s"`` (whichever comes first) or
@@ -198,8 +200,14 @@ def budget_text(protocol: Mapping[str, Any], entry: str) -> str:
     """
     spec = dig(protocol, "algorithms", entry)
     budget = dig(spec, "budget") or dig(protocol, "budget")
-    text = " or ".join(_budget_parts(budget)) or "?"
     pre = dig(spec, "pretrain")
+    for key, value in (grid_point or {}).items():
+        section, _, name = str(key).partition(".")
+        if section == "budget" and name and isinstance(budget, Mapping):
+            budget = {**budget, name: value}
+        elif section == "pretrain" and name and isinstance(pre, Mapping):
+            pre = {**pre, name: value}
+    text = " or ".join(_budget_parts(budget)) or "?"
     if isinstance(pre, Mapping):
         pre_text = " or ".join(_budget_parts(pre)) or "?"
         counted = pre.get("counts_toward_budget", True)

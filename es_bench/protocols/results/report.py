@@ -354,7 +354,7 @@ def _final_section(results: Results, summaries: Sequence[GroupSummary]) -> list[
     rows = [
         [
             s.group.label,
-            budget_text(results.protocol, s.group.entry),
+            budget_text(results.protocol, s.group.entry, s.group.grid_point),
             str(len(s.group.runs)),
             s.final_return.format(),
             s.auc_seconds.format(),

@@ -160,3 +160,16 @@ def test_the_cli_prints_the_page_and_refuses_a_directory_for_out(base: Path, tmp
     assert "| 1 | P |" in capsys.readouterr().out
     assert main(["claims", str(claims), "--base", str(base), "--out", str(tmp_path)]) == 2
     assert "is a directory; give a file" in capsys.readouterr().err
+
+
+def test_a_configuration_with_runs_still_to_run_is_not_graded(tmp_path: Path) -> None:
+    synthetic_store.build(tmp_path / "store")
+    extra = RunRecord("pending-dqn-9", "dqn seed=9", "dqn", "DQN", 9, 0, {}, None, {"entry": "dqn", "s": 9})
+    with Store(tmp_path / "store") as store:
+        store.register_runs([extra])
+    spec = _spec(
+        {"id": "c", "paper": "p", "test": "sooner", "run_dir": "store", "a": "es[sigma=0.01]", "b": "dqn"}
+    )
+    (v,) = grade_claims(spec, tmp_path)
+    assert v.verdict == "not yet run"
+    assert "dqn: 4 of 5 runs finished" in v.measured  # the failed seed-4 run is not waiting
