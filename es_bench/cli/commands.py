@@ -60,6 +60,7 @@ def cmd_run(
     executor: str | None = None,
     address: str | None = None,
     only: list[str] | None = None,
+    rerun: str | None = None,
 ) -> int:
     """``es-bench run``: run or resume a protocol, print the summary, write the report."""
     from es_bench.protocols.results.terminal import summary_table
@@ -74,6 +75,7 @@ def cmd_run(
         executor=executor,
         address=address,
         only=only,
+        rerun=rerun,
     )
     print(summary_table(result.run_dir), file=out)
     with Store(result.run_dir, readonly=True) as store:

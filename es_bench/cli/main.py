@@ -65,6 +65,12 @@ def _parser() -> argparse.ArgumentParser:
         metavar="ENTRY[,ENTRY]",
         help="run only these algorithm entries (the others stay pending in the store; fill it in stages)",
     )
+    run.add_argument(
+        "--rerun",
+        choices=["contended"],
+        help="contended: run again the finished runs that got less than 90%% of a core "
+        "(their earlier results are replaced; steps come out the same, seconds do not)",
+    )
 
     validate = sub.add_parser("validate", help="check a protocol file and show its runs")
     validate.add_argument("protocol", metavar="PROTOCOL", help="protocol YAML file")
@@ -172,7 +178,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         only = None if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
         return commands.cmd_run(
             args.protocol, args.out, args.jobs, args.fresh, args.quiet, not args.no_report,
-            executor=executor, address=args.address, only=only,
+            executor=executor, address=args.address, only=only, rerun=args.rerun,
         )
     if args.command == "validate":
         return commands.cmd_validate(args.protocol)

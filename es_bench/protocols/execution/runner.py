@@ -50,6 +50,7 @@ from es_bench.protocols.execution.run_records import run_record
 from es_bench.protocols.execution.search import SearchPlan
 from es_bench.protocols.execution.single_run import RunOutcome
 from es_bench.protocols.store import (
+    CONTENDED_RATIO,
     LOCK_FILENAME,
     STORE_COMPANIONS,
     STORE_FILENAME,
@@ -408,6 +409,25 @@ def _selected_entries(entries: Sequence[str], only: Sequence[str] | None) -> set
     return set(only)
 
 
+RERUN_CHOICES: tuple[str | None, ...] = (None, "contended")
+"""What ``run_protocol(rerun=...)`` (``es-bench run --rerun``) accepts."""
+
+
+def _reset_contended(store: Store, candidates: set[str], progress: bool, run_dir: Path) -> None:
+    """Put the contended finished runs among ``candidates`` back to pending (``--rerun contended``)."""
+    contended = sorted(
+        run_id for run_id, final in store.final_metrics().items()
+        if run_id in candidates and final.contended
+    )
+    n = store.reset_runs(contended)
+    if progress:
+        print(
+            f"{run_dir}: {n} contended run(s) (less than {CONTENDED_RATIO:.0%} of a core) "
+            "put back to pending; they run again now",
+            file=sys.stderr,
+        )
+
+
 def run_protocol(
     path: str | Path,
     *,
@@ -419,6 +439,7 @@ def run_protocol(
     executor: str | None = None,
     address: str | None = None,
     only: Sequence[str] | None = None,
+    rerun: str | None = None,
 ) -> RunResult:
     """Run (or resume) a protocol.
 
@@ -434,6 +455,9 @@ def run_protocol(
         only: Run only these algorithm entries (every run is still registered, so the store
             and its report show the others as pending, and a later call without ``only`` runs
             them): a long study can fill one store in stages.
+        rerun: ``"contended"``: first put the finished runs (of the selected entries) that got
+            less than 90% of a core back to pending, deleting their results, so that they run
+            again on a quieter machine. Their env steps come out the same; their seconds do not.
 
     Returns:
         What was run.
@@ -447,6 +471,8 @@ def run_protocol(
     p = loaded.protocol
     specs, thresholds = plan_protocol(loaded)
     selected = _selected_entries(p.algorithms, only)
+    if rerun not in RERUN_CHOICES:
+        raise ConfigError(f"--rerun: got {rerun!r}; use one of: {', '.join(map(str, RERUN_CHOICES[1:]))}")
     run_dir = resolve_run_dir(out, p.name)
     check_run_dir(run_dir, fresh)
     n_jobs = jobs or p.executor.jobs
@@ -477,6 +503,8 @@ def run_protocol(
             if grew and progress:
                 new = sum(s.run_id not in known for s in specs)
                 print(f"{run_dir}: the study grows by {new} run(s); finished runs are kept", file=sys.stderr)
+            if rerun == "contended":
+                _reset_contended(store, {s.run_id for s in specs if s.entry in selected}, progress, run_dir)
             finished = {r.run_id for r in store.runs(status="finished")}
             todo = [
                 s for s in execution_order(specs) if s.run_id not in finished and s.entry in selected

@@ -27,6 +27,7 @@ from typing import Any
 
 from es_bench.protocols.results.formatting import format_fraction, format_number
 from es_bench.protocols.results.loading import Group, Results, RunData, dig
+from es_bench.protocols.store import CONTENDED_RATIO
 
 __all__ = [
     "CONTENDED_RATIO",
@@ -44,8 +45,6 @@ __all__ = [
     "trivial_text",
 ]
 
-CONTENDED_RATIO = 0.9
-"""A run whose training CPU/wall ratio is below this got less than 90% of a core."""
 
 DEFINITIONS = ("random_offset", "paper")
 """The threshold definitions a protocol can name (``threshold.definition``)."""
@@ -74,11 +73,7 @@ class RunConditions:
 
 def run_conditions(run: RunData) -> RunConditions:
     """The conditions of one run: its stored CPU/wall ratio (computed for schema-1 stores)."""
-    final = run.final
-    ratio = final.cpu_wall_ratio
-    if ratio is None and final.seconds > 0:
-        ratio = final.cpu_seconds / final.seconds
-    return RunConditions(run.run.label, ratio, final.load_average)
+    return RunConditions(run.run.label, run.final.core_share, run.final.load_average)
 
 
 def contended_runs(groups: Iterable[Group]) -> list[RunConditions]:

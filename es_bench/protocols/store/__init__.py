@@ -120,6 +120,7 @@ from es_bench.protocols.store.database import (
 )
 from es_bench.protocols.store.liveness import INTERRUPTED, LOCK_FILENAME, interrupted, live_session, lock_held
 from es_bench.protocols.store.records import (
+    CONTENDED_RATIO,
     CurvePoint,
     DamagedStoreError,
     FinalMetrics,
@@ -131,6 +132,7 @@ from es_bench.protocols.store.records import (
 )
 
 __all__ = [
+    "CONTENDED_RATIO",
     "INTERRUPTED",
     "LOCK_FILENAME",
     "SCHEMA_VERSION",

@@ -796,6 +796,33 @@ class Store:
             )
             return attempt
 
+    def reset_runs(self, run_ids: Iterable[str]) -> int:
+        """Put finished runs back to pending (``es-bench run --rerun``), deleting their results.
+
+        Their attempt counts are kept, so the rerun's attempt number shows that it is one. Runs
+        that are not finished are left as they are.
+
+        Returns:
+            How many runs were reset.
+        """
+        ids = list(run_ids)
+        with self._tx() as c:
+            finished = [
+                rid for rid in ids
+                if (row := c.execute("SELECT status FROM runs WHERE run_id = ?", (rid,)).fetchone())
+                and row[0] == "finished"
+            ]
+            for rid in finished:
+                for table in ("curve", "thresholds", "final"):
+                    c.execute(f"DELETE FROM {table} WHERE run_id = ?", (rid,))
+                c.execute(
+                    "UPDATE runs SET status='pending', session_id=NULL, started_at=NULL, "
+                    "finished_at=NULL, error=NULL WHERE run_id=?",
+                    (rid,),
+                )
+        self._checkpoint_soon()
+        return len(finished)
+
     def _check_attempt(self, c: sqlite3.Connection, run_id: str, attempt: int) -> None:
         row = c.execute("SELECT status, attempts FROM runs WHERE run_id = ?", (run_id,)).fetchone()
         if row is None or row[0] != "running" or int(row[1]) != attempt:

@@ -10,6 +10,9 @@ from typing import Any
 
 from es_bench.errors import ConfigError, EsBenchError
 
+CONTENDED_RATIO = 0.9
+"""A run whose training CPU/wall ratio is below this got less than 90% of a core."""
+
 
 class StaleAttemptError(EsBenchError):
     """A writer tried to record into a run that a newer attempt has since claimed."""
@@ -141,6 +144,23 @@ class FinalMetrics:
     stop_reason: str
     cpu_wall_ratio: float | None = None
     load_average: float | None = None
+
+    @property
+    def core_share(self) -> float | None:
+        """The cores the run got, or None when unknown.
+
+        That is ``cpu_wall_ratio``, or for stores of schema 1 (which lack it) CPU seconds over
+        training seconds.
+        """
+        if self.cpu_wall_ratio is not None:
+            return self.cpu_wall_ratio
+        return self.cpu_seconds / self.seconds if self.seconds > 0 else None
+
+    @property
+    def contended(self) -> bool:
+        """Whether the run got less than :data:`CONTENDED_RATIO` of a core."""
+        share = self.core_share
+        return share is not None and share < CONTENDED_RATIO
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,102 @@
+"""``es-bench run --rerun contended``: runs that shared a core run again, the others are kept."""
+
+from __future__ import annotations
+
+import sqlite3
+
+from support.protocol_helpers import write
+
+from es_bench.cli import main
+from es_bench.protocols.execution.runner import run_protocol
+from es_bench.protocols.store import Store
+
+PROTOCOL = """\
+name: rerun
+env: {id: CartPole-v1}
+seeds: [0, 1]
+budget: {timesteps: 1000}
+eval: {every_steps: 500, episodes: 2}
+threshold: {fraction: 0.25, reference: {random: 20, optimal: 500}}
+algorithms:
+  es:
+    algo: ESAlgo
+    hyperparams: {population_size: 8, sigma: 0.1, learning_rate: 0.05}
+    policy_kwargs: {net_arch: [8]}
+  dqn:
+    algo: DQN
+    hyperparams: {learning_starts: 100, buffer_size: 1000, train_freq: 2}
+    policy_kwargs: {net_arch: [8]}
+"""
+
+
+def _mark_contended(out, label_prefix: str, ratio: float = 0.5) -> list[str]:
+    """Overwrite the stored CPU/wall ratio of the runs whose label starts with ``label_prefix``."""
+    con = sqlite3.connect(out / "store.sqlite")
+    try:
+        ids = [r[0] for r in con.execute("SELECT run_id FROM runs WHERE label LIKE ?", (label_prefix + "%",))]
+        con.executemany("UPDATE final SET cpu_wall_ratio = ? WHERE run_id = ?", [(ratio, i) for i in ids])
+        con.commit()
+    finally:
+        con.close()
+    return ids
+
+
+def _state(out):
+    with Store(out, readonly=True) as store:
+        runs = {r.run_id: r for r in store.runs()}
+        finals = store.final_metrics()
+        curves = store.curves()
+    return runs, finals, curves
+
+
+def test_rerun_contended_runs_again_only_the_flagged_runs(tmp_path):
+    proto = write(tmp_path, PROTOCOL)
+    out = tmp_path / "out"
+    run_protocol(proto, out=out, progress=False)
+    flagged = _mark_contended(out, "es seed=0")
+    assert len(flagged) == 1
+    runs0, finals0, curves0 = _state(out)
+
+    result = run_protocol(proto, out=out, progress=False, rerun="contended")
+
+    runs1, finals1, curves1 = _state(out)
+    assert [o.run_id for o in result.outcomes] == flagged
+    assert all(r.status == "finished" for r in runs1.values())
+    for run_id, run in runs1.items():
+        if run_id in flagged:
+            assert run.attempts == runs0[run_id].attempts + 1
+            assert finals1[run_id].cpu_wall_ratio != 0.5  # measured again
+        else:
+            assert run.attempts == runs0[run_id].attempts
+            assert finals1[run_id] == finals0[run_id]
+        # env steps and returns do not depend on the machine: the rerun stores the same curve
+        steps_returns = [(p.timesteps, p.return_mean) for p in curves1[run_id]]
+        assert steps_returns == [(p.timesteps, p.return_mean) for p in curves0[run_id]]
+
+
+def test_rerun_contended_respects_only(tmp_path):
+    proto = write(tmp_path, PROTOCOL)
+    out = tmp_path / "out"
+    run_protocol(proto, out=out, progress=False)
+    es_ids = _mark_contended(out, "es")
+    dqn_ids = _mark_contended(out, "dqn")
+    result = run_protocol(proto, out=out, progress=False, rerun="contended", only=["es"])
+    assert sorted(o.run_id for o in result.outcomes) == sorted(es_ids)
+    _, finals, _ = _state(out)
+    assert all(finals[i].cpu_wall_ratio == 0.5 for i in dqn_ids)  # not selected: kept as it was
+
+
+def test_rerun_with_nothing_contended_runs_nothing(tmp_path, capsys):
+    proto = write(tmp_path, PROTOCOL)
+    out = tmp_path / "out"
+    run_protocol(proto, out=out, progress=False)
+    code = main(["run", str(proto), "--out", str(out), "--rerun", "contended", "--no-report"])
+    assert code == 0
+    assert "0 contended run(s)" in capsys.readouterr().err
+
+
+def test_rerun_bad_choice_is_one_line(tmp_path, capsys):
+    proto = write(tmp_path, PROTOCOL)
+    assert main(["run", str(proto), "--rerun", "everything"]) == 2
+    err = capsys.readouterr().err
+    assert "--rerun" in err and "contended" in err and "Traceback" not in err
