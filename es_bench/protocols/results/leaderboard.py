@@ -26,7 +26,13 @@ from pathlib import Path
 from es_bench.errors import ConfigError
 from es_bench.protocols.results import conditions
 from es_bench.protocols.results.formatting import format_fraction, format_number, markdown_table
-from es_bench.protocols.results.loading import Results, budget_text, load_results
+from es_bench.protocols.results.loading import (
+    Results,
+    budget_text,
+    dig,
+    distinct_provenance,
+    load_results,
+)
 from es_bench.protocols.results.report import write_learning_curve_plots, writing_to
 from es_bench.protocols.results.summary import (
     HORIZON_NOTE,
@@ -93,9 +99,15 @@ def _threshold_cell(result: Results, s: GroupSummary) -> str:
 
 
 def _conditions_cell(result: Results, s: GroupSummary) -> str:
-    """``⚠ dirty tree``, ``⚠ contended [n/N runs]`` or ``ok``."""
+    """``⚠ incomplete [n/N runs finished]``, ``⚠ dirty tree``, ``⚠ contended [n/N runs]`` or ``ok``.
+
+    Only the sessions that ran this configuration's finished runs count for the dirty tree.
+    """
     marks = []
-    if conditions.dirty_sessions(result):
+    n_runs = len(s.group.runs) + len(s.group.unfinished)
+    if s.group.unfinished:
+        marks.append(f"⚠ incomplete [{len(s.group.runs)}/{n_runs} runs finished]")
+    if any(bool(dig(x.provenance, "git", "dirty")) for x in result.group_sessions(s.group)):
         marks.append("⚠ dirty tree")
     contended = conditions.contended_runs([s.group])
     if contended:
@@ -103,9 +115,20 @@ def _conditions_cell(result: Results, s: GroupSummary) -> str:
     return "; ".join(marks) or "ok"
 
 
-def _rows(results: Sequence[Results], with_resolution: bool) -> list[list[str]]:
-    """The ranked table rows of one env."""
+def _reproduce_cell(result: Results, s: GroupSummary, run_dir: str) -> str:
+    """The distinct commands of the sessions that ran the row's runs, in the order they ran."""
+    return "; then ".join(f"`{c}`" for c in result.reproduce_commands([s.group], run_dir))
+
+
+def _rows(
+    results: Sequence[Results], run_dirs: Sequence[str], with_resolution: bool
+) -> list[list[str]]:
+    """The ranked table rows of one env.
+
+    ``run_dirs`` names each result's run directory as ``sources.txt`` does.
+    """
     ranked = []
+    source = {id(r): d for r, d in zip(results, run_dirs, strict=True)}
     for result in results:
         fractions = sorted({*result.fractions, LEADERBOARD_FRACTION})
         fractions = [f for f in fractions if f in result.threshold_values]
@@ -115,7 +138,9 @@ def _rows(results: Sequence[Results], with_resolution: bool) -> list[list[str]]:
     ranked.sort(key=lambda item: _rank_key(*item))
     rows = []
     for rank, (result, s) in enumerate(ranked, start=1):
-        provs = result.provenance or [{"es_bench": "?", "commit": "?", "hardware": "?"}]
+        provs = distinct_provenance(result.group_sessions(s.group)) or [
+            {"es_bench": "?", "commit": "?", "hardware": "?"}
+        ]
         resolution = []
         if with_resolution:
             resolution = [conditions.resolution_text(s.group.runs, LEADERBOARD_FRACTION)]
@@ -134,7 +159,7 @@ def _rows(results: Sequence[Results], with_resolution: bool) -> list[list[str]]:
                 "; ".join(sorted({p["hardware"] for p in provs})),
                 "; ".join(sorted({p["es_bench"] for p in provs})),
                 "; ".join(sorted({f"`{p['commit']}`" for p in provs})),
-                f"`{result.command}`",
+                _reproduce_cell(result, s, source[id(result)]),
             ]
         )
     return rows
@@ -154,8 +179,11 @@ def _unique_stems(results: Sequence[Results]) -> list[str]:
     return stems
 
 
-def _env_page(env_id: str, results: Sequence[Results], out_dir: Path) -> list[Path]:
-    """Write one env's markdown table and plots; return the paths written."""
+def _env_page(env_id: str, results: Sequence[Results], run_dirs: Sequence[str], out_dir: Path) -> list[Path]:
+    """Write one env's markdown table and plots; return the paths written.
+
+    ``run_dirs`` names each result's run directory as ``sources.txt`` does.
+    """
     slug = env_slug(env_id)
     plot_dir = out_dir / slug
     pct = format_fraction(LEADERBOARD_FRACTION)
@@ -202,10 +230,13 @@ def _env_page(env_id: str, results: Sequence[Results], out_dir: Path) -> list[Pa
         )
     notes.append(
         "Conditions: `⚠ dirty tree`: a session ran from a git working tree with uncommitted "
-        "changes, so the commit does not pin the code; `⚠ contended [n/N runs]`: n runs got less "
+        "changes, so the commit does not pin the code (only the sessions that ran the row's runs "
+        "count); `⚠ contended [n/N runs]`: n runs got less "
         f"than {conditions.CONTENDED_RATIO:.0%} of a core (training CPU seconds / training seconds "
         f"< {conditions.CONTENDED_RATIO:g}), so their seconds overstate what the algorithm needs; "
-        "`ok`: neither."
+        "`⚠ incomplete [n/N runs finished]`: the configuration still has runs to run, so the row "
+        "shows n seeds; `ok`: none of these. Hardware, commit and reproduce name the sessions "
+        "that ran the row's runs (`; then`: the commands in the order they ran)."
     )
     lines = [
         f"# Leaderboard: `{env_id}`",
@@ -217,7 +248,7 @@ def _env_page(env_id: str, results: Sequence[Results], out_dir: Path) -> list[Pa
     for note in notes:
         lines += [note, ""]
     lines += [
-        markdown_table(header, _rows(results, with_resolution)),
+        markdown_table(header, _rows(results, run_dirs, with_resolution)),
         "## Learning curves",
         "",
     ]
@@ -279,14 +310,14 @@ def write_leaderboards(run_dirs: list[Path], out_dir: Path) -> list[Path]:
     loaded = [load_results(Path(d)) for d in run_dirs]
     out_dir = Path(out_dir)
     _output_folder(out_dir)
-    by_env: dict[str, list[Results]] = {}
-    for r in loaded:
-        by_env.setdefault(r.env_id, []).append(r)
+    by_env: dict[str, list[tuple[Results, str]]] = {}
+    for r, d in zip(loaded, run_dirs, strict=True):
+        by_env.setdefault(r.env_id, []).append((r, _source_line(Path(d), out_dir)))
     written: list[Path] = []
     with writing_to(out_dir, "leaderboards", "pick a writable folder for --out"):
         for env_id in sorted(by_env):
-            results = sorted(by_env[env_id], key=lambda r: (r.protocol_name, r.name, r.command))
-            written += _env_page(env_id, results, out_dir)
+            pairs = sorted(by_env[env_id], key=lambda p: (p[0].protocol_name, p[0].name, p[0].command, p[1]))
+            written += _env_page(env_id, [p[0] for p in pairs], [p[1] for p in pairs], out_dir)
         lines = sorted({_source_line(Path(d), out_dir) for d in run_dirs})
         written.append(write_atomic(out_dir / SOURCES_FILENAME, "".join(f"{line}\n" for line in lines)))
     return written

@@ -11,7 +11,8 @@ statistics are computed from these groups by :mod:`.summary`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import shlex
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,9 @@ __all__ = [
     "RunData",
     "budget_text",
     "dig",
+    "distinct_provenance",
     "load_results",
+    "portable_command",
     "provenance_fields",
     "status_text",
 ]
@@ -116,6 +119,7 @@ class Results:
         groups: One group per entry x grid point, in protocol order.
         fractions: Every threshold fraction present, ascending.
         threshold_values: Threshold return per fraction.
+        source: The run directory as it was given to :func:`load_results` ("" if unknown).
     """
 
     name: str
@@ -126,6 +130,7 @@ class Results:
     groups: Sequence[Group]
     fractions: Sequence[float]
     threshold_values: Mapping[float, float]
+    source: str = ""
 
     @property
     def command(self) -> str:
@@ -137,8 +142,61 @@ class Results:
     @property
     def provenance(self) -> list[dict[str, str]]:
         """Distinct (es_bench version, commit, hardware) of every session, sorted."""
-        seen = {tuple(sorted(provenance_fields(s.provenance).items())) for s in self.sessions}
-        return [dict(items) for items in sorted(seen)]
+        return distinct_provenance(self.sessions)
+
+    def group_sessions(self, *groups: Group) -> list[SessionRecord]:
+        """The sessions that ran some configurations' finished runs, oldest first.
+
+        Every session when the store did not record which session ran a run.
+        """
+        ids = {r.run.session_id for g in groups for r in g.runs}
+        ran = [s for s in self.sessions if s.session_id in ids]
+        return ran or list(self.sessions)
+
+    def reproduce_commands(self, groups: Sequence[Group], run_dir: str) -> list[str]:
+        """The distinct commands of the sessions that ran ``groups``' finished runs, in order.
+
+        Each names the run directory as ``run_dir`` (:func:`portable_command`).
+        """
+        commands: list[str] = []
+        for session in self.group_sessions(*groups):
+            command = portable_command(session.command, run_dir) if session.command else self.command
+            if command not in commands:
+                commands.append(command)
+        return commands or [self.command]
+
+
+def portable_command(command: str, run_dir: str) -> str:
+    """A recorded ``es-bench run`` command with its ``--out`` replaced by ``run_dir``.
+
+    A session records its command as typed, often with an absolute ``--out``; reports and
+    leaderboards name the run directory as they were given it (the leaderboard: as its
+    ``sources.txt`` does), so the command reads the same on any machine.
+
+    Args:
+        command: The command line the store recorded.
+        run_dir: The run directory as the page names it.
+
+    Returns:
+        The command with its ``--out DIR`` / ``--out=DIR`` pointing at ``run_dir``; the
+        command as recorded if it cannot be split.
+    """
+    try:
+        tokens = shlex.split(command)
+    except ValueError:
+        return command
+    for i, token in enumerate(tokens):
+        if token == "--out" and i + 1 < len(tokens):
+            tokens[i + 1] = run_dir
+        elif token.startswith("--out="):
+            tokens[i] = f"--out={run_dir}"
+    return shlex.join(tokens)
+
+
+def distinct_provenance(sessions: Iterable[SessionRecord]) -> list[dict[str, str]]:
+    """Distinct (es_bench version, commit, hardware) of some sessions, sorted."""
+    seen = {tuple(sorted(provenance_fields(s.provenance).items())) for s in sessions}
+    return [dict(items) for items in sorted(seen)]
 
 
 def _short(value: Any) -> str:
@@ -258,7 +316,7 @@ def load_results(run_dir: Path) -> Results:
         run_dir: The ``--out`` directory of an ``es-bench run`` (or its ``store.sqlite``).
 
     Returns:
-        The grouped results.
+        The grouped results (``source``: ``run_dir`` as given).
 
     Raises:
         ConfigError: If the directory holds no store, or it is foreign or damaged.
@@ -312,4 +370,5 @@ def load_results(run_dir: Path) -> Results:
         groups=tuple(groups),
         fractions=tuple(sorted(fractions)),
         threshold_values=dict(sorted(fractions.items())),
+        source=Path(run_dir).as_posix(),
     )

@@ -252,7 +252,8 @@ def _header(results: Results, groups: Sequence[Group]) -> list[str]:
             [f"commit{suffix}", f"`{prov['commit']}`"],
             [f"hardware{suffix}", prov["hardware"]],
         ]
-    rows.append(["reproduce", f"`{results.command}`"])
+    commands = results.reproduce_commands(groups, results.source or results.name)
+    rows.append(["reproduce", "; then ".join(f"`{c}`" for c in commands)])
     lines = [f"# {results.protocol_name} on `{results.env_id}`", ""]
     if description:
         lines += [description, ""]

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import json
+import sqlite3
 from pathlib import Path
 
 import pytest
-from support.synthetic_store import build
+from support.synthetic_store import PROVENANCE, build
 
 from es_bench.protocols.results import stats
 from es_bench.protocols.results.leaderboard import SOURCES_FILENAME, env_slug, write_leaderboards
+from es_bench.protocols.results.loading import portable_command
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -79,7 +82,7 @@ def test_table_rows_ranked_with_provenance(boards):
         "Synthetic CPU, 2 usable cores, 8 GiB, 2 parallel runs x 1 thread",
         "0.1.0",
         "`0123456789ab`",
-        "`es-bench run protocols/quick/tiny.yaml --out runs/tiny`",
+        "`es-bench run protocols/quick/tiny.yaml --out runs/flappy-a`",  # --out as sources.txt names it
     ]
     assert "not reached [1/4]" in rows[-1]
     assert "Hopper" not in text
@@ -116,11 +119,68 @@ def test_dirty_and_contended_rows_are_marked(tmp_path):
     ratios = {("dqn", 0, 0): 0.5, ("dqn", 0, 1): 0.5, ("es", 0, 0): 0.9}
     text, rows = _page(tmp_path, dirty=True, cpu_ratios=ratios)
     by_label = {r["algorithm"]: r for r in rows}
-    assert by_label["dqn"]["conditions"] == "⚠ dirty tree; ⚠ contended [2/4 runs]"
+    # dqn's fifth run (seed 4) is not finished
+    assert by_label["dqn"]["conditions"] == (
+        "⚠ incomplete [4/5 runs finished]; ⚠ dirty tree; ⚠ contended [2/4 runs]"
+    )
     assert by_label["es[sigma=0.01]"]["conditions"] == "⚠ dirty tree"
     assert "`⚠ contended [n/N runs]`: n runs got less than 90% of a core" in text
     _, clean = _page(tmp_path / "clean", record_conditions=True)
-    assert {r["conditions"] for r in clean} == {"ok"}
+    assert {r["algorithm"]: r["conditions"] for r in clean if r["conditions"] != "ok"} == {
+        "dqn": "⚠ incomplete [4/5 runs finished]"
+    }
+
+
+def test_provenance_and_command_are_those_of_the_sessions_that_ran_the_row(tmp_path):
+    # the es_dqn runs were run again by a second session, from a dirty tree on other hardware,
+    # whose command names the run directory by an absolute path
+    run_dir = build(tmp_path / "runs" / "one", name="one")
+    provenance = json.loads(json.dumps(PROVENANCE))
+    provenance["git"].update(dirty=True, commit="fedcba987654")
+    second = f"es-bench run protocols/quick/tiny.yaml --out {run_dir.resolve()} --rerun contended"
+    con = sqlite3.connect(run_dir / "store.sqlite")
+    with con:
+        con.execute(
+            "INSERT INTO sessions(session_id, started_at, finished_at, command, provenance) "
+            "VALUES (2, 1, 2, ?, ?)",
+            (second, json.dumps(provenance)),
+        )
+        con.execute("UPDATE runs SET session_id = 2 WHERE entry = 'es_dqn' AND seed < 2")
+    con.close()
+    (page, *_) = write_leaderboards([run_dir], tmp_path / "boards")
+    text = page.read_text(encoding="utf-8")
+    header = next(line for line in text.splitlines() if line.startswith("| rank |"))
+    titles = [c.strip() for c in header.strip("|").split("|")]
+    rows = {
+        r["algorithm"]: r
+        for r in (
+            dict(zip(titles, (c.strip() for c in line.strip("|").split("|")), strict=True))
+            for line in text.splitlines()
+            if line.startswith("| ") and line[2].isdigit()
+        )
+    }
+    first = "`es-bench run protocols/quick/tiny.yaml --out runs/one`"
+    assert rows["es_dqn"]["reproduce"] == (
+        f"{first}; then `es-bench run protocols/quick/tiny.yaml --out runs/one --rerun contended`"
+    )
+    assert rows["es_dqn"]["commit"] == "`0123456789ab`; `fedcba987654+dirty`"
+    assert rows["es_dqn"]["conditions"] == "⚠ dirty tree"
+    assert rows["dqn"]["reproduce"] == first and rows["dqn"]["commit"] == "`0123456789ab`"
+    assert "dirty" not in rows["es[sigma=0.01]"]["conditions"]
+    assert str(tmp_path) not in text
+
+
+@pytest.mark.parametrize(
+    ("command", "expected"),
+    [
+        ("es-bench run p.yaml --out /abs/runs/x --jobs 1", "es-bench run p.yaml --out runs/x --jobs 1"),
+        ("es-bench run p.yaml --out=/abs/runs/x", "es-bench run p.yaml --out=runs/x"),
+        ("es-bench run p.yaml", "es-bench run p.yaml"),
+        ("es-bench run 'unbalanced", "es-bench run 'unbalanced"),
+    ],
+)
+def test_portable_command(command, expected):
+    assert portable_command(command, "runs/x") == expected
 
 
 def test_contended_from_the_stored_ratio(tmp_path):

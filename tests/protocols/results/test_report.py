@@ -72,12 +72,13 @@ def test_probability_of_improvement(report):
 
 
 def test_grid_robustness_and_unfinished(report):
-    text = report[2]
+    run_dir, _, text = report
     # es: sigma=0.01 has a finite median, sigma=0.1 not; 4 + 1 of 8 runs reached 25%
     assert "| es | 1/2 | 5/8 | 25 – 25 (×1) | 1.5 – 25 |" in text
     assert "| dqn seed=4 | failed | 1 | RuntimeError: boom |" in text
     assert "16 finished of 17" in text
-    assert "`es-bench run protocols/quick/tiny.yaml --out runs/tiny`" in text
+    # the recorded command, with --out naming the run directory as the report was given it
+    assert f"| reproduce | `es-bench run protocols/quick/tiny.yaml --out {run_dir.as_posix()}` |" in text
     assert "| commit | `0123456789ab` |" in text
 
 
