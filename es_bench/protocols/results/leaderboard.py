@@ -34,6 +34,7 @@ from es_bench.protocols.results.loading import (
     load_results,
 )
 from es_bench.protocols.results.report import write_learning_curve_plots, writing_to
+from es_bench.protocols.results.sessions import SESSION_TABLE_HEADER, session_summaries, session_table_rows
 from es_bench.protocols.results.summary import (
     HORIZON_NOTE,
     IQM_NOTE,
@@ -249,6 +250,21 @@ def _env_page(env_id: str, results: Sequence[Results], run_dirs: Sequence[str], 
         lines += [note, ""]
     lines += [
         markdown_table(header, _rows(results, run_dirs, with_resolution)),
+        "## Stores: how long each took and on what",
+        "",
+        "Each `es-bench run` session that ran some of the rows' runs: when it started, its wall "
+        "time, the runs it finished and their training CPU hours, its commit and machine. "
+        "`(unclosed)`: the session recorded no end (it was stopped, killed, or is still running), "
+        "so its wall time runs to its last finished run.",
+        "",
+        markdown_table(
+            SESSION_TABLE_HEADER,
+            [
+                row
+                for result, run_dir in zip(results, run_dirs, strict=True)
+                for row in session_table_rows(session_summaries(result, run_dir), result.name)
+            ],
+        ),
         "## Learning curves",
         "",
     ]

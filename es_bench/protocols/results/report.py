@@ -34,6 +34,7 @@ from es_bench.errors import ConfigError
 from es_bench.protocols.results import conditions, plots
 from es_bench.protocols.results.formatting import format_fraction, format_number, markdown_table
 from es_bench.protocols.results.loading import Group, Results, budget_text, load_results, status_text
+from es_bench.protocols.results.sessions import SESSION_TABLE_HEADER, session_summaries, session_table_rows
 from es_bench.protocols.results.summary import (
     PROBABILITY_NOTE,
     STATISTICS_NOTE,
@@ -319,8 +320,18 @@ def _threshold_section(results: Results, summaries: Sequence[GroupSummary]) -> l
 
 
 def _conditions_section(results: Results) -> list[str]:
-    """Dirty trees and contended runs: what the numbers' conditions were."""
-    lines = ["## Run conditions", ""]
+    """The sessions, dirty trees and contended runs: what the numbers' conditions were."""
+    lines = [
+        "## Run conditions",
+        "",
+        "Sessions that ran the finished runs (`(unclosed)`: no end recorded, because it was "
+        "stopped, killed or still runs; its wall time runs to its last finished run):",
+        "",
+        markdown_table(
+            SESSION_TABLE_HEADER,
+            session_table_rows(session_summaries(results, results.source or results.name), results.name),
+        ),
+    ]
     dirty = conditions.dirty_sessions(results)
     contended = conditions.contended_runs(results.groups)
     if dirty:
