@@ -295,6 +295,15 @@ def _source_line(run_dir: Path, out_dir: Path) -> str:
     return Path(rel).as_posix()
 
 
+def _page_name(run_dir: Path, out_dir: Path) -> str:
+    """How the pages name a run directory in its sessions' commands.
+
+    As given when relative (to where ``es-bench leaderboard`` runs, where one would type the
+    command), else as ``sources.txt`` does.
+    """
+    return run_dir.as_posix() if not run_dir.is_absolute() else _source_line(run_dir, out_dir)
+
+
 def _output_folder(out_dir: Path) -> None:
     """Create the leaderboards' folder.
 
@@ -328,7 +337,7 @@ def write_leaderboards(run_dirs: list[Path], out_dir: Path) -> list[Path]:
     _output_folder(out_dir)
     by_env: dict[str, list[tuple[Results, str]]] = {}
     for r, d in zip(loaded, run_dirs, strict=True):
-        by_env.setdefault(r.env_id, []).append((r, _source_line(Path(d), out_dir)))
+        by_env.setdefault(r.env_id, []).append((r, _page_name(Path(d), out_dir)))
     written: list[Path] = []
     with writing_to(out_dir, "leaderboards", "pick a writable folder for --out"):
         for env_id in sorted(by_env):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 from pathlib import Path
 
@@ -222,14 +223,29 @@ def test_regenerating_gives_identical_files(boards, tmp_path):
     assert _snapshot(out) == before
 
 
-def test_shipped_leaderboards_regenerate(tmp_path):
-    """The committed leaderboards/*.md are exactly what the committed stores produce."""
-    sources = REPO / "leaderboards" / SOURCES_FILENAME
-    dirs = [REPO / line for line in sources.read_text().splitlines() if line.strip()]
+@pytest.mark.parametrize("folder", ["leaderboards", "leaderboards/preliminary"])
+def test_shipped_leaderboards_regenerate(tmp_path, folder, monkeypatch):
+    """The committed pages are exactly what the committed stores produce.
+
+    ``sources.txt`` names the stores relative to the folder above the pages' folder; the pages
+    were made from the repository root, which names them relative to it.
+    """
+    shipped_dir = REPO / folder
+    sources = shipped_dir / SOURCES_FILENAME
+    monkeypatch.chdir(REPO)
+    dirs = [
+        Path(os.path.relpath(shipped_dir.parent / line, REPO))
+        for line in sources.read_text().splitlines()
+        if line.strip()
+    ]
     missing = [d for d in dirs if not (d / "store.sqlite").exists()]
-    assert dirs and not missing, f"leaderboards/{SOURCES_FILENAME} names stores not committed: {missing}"
-    out = tmp_path / "leaderboards"
-    for page in write_leaderboards(dirs, out):
+    assert dirs and not missing, f"{folder}/{SOURCES_FILENAME} names stores not committed: {missing}"
+    out = tmp_path / "parent" / Path(folder).name
+    written = write_leaderboards(dirs, out)
+    for page in written:
         if page.suffix == ".md":
-            shipped = REPO / "leaderboards" / page.name
-            assert shipped.read_bytes() == page.read_bytes(), f"{page.name} is stale; regenerate"
+            shipped = shipped_dir / page.name
+            assert shipped.read_bytes() == page.read_bytes(), f"{folder}/{page.name} is stale; regenerate"
+    pages = {p.name for p in written if p.suffix == ".md"}
+    stale = {p.name for p in shipped_dir.glob("*.md") if p.name != "README.md"} - pages
+    assert not stale, f"pages no store makes: {stale}"
