@@ -76,68 +76,71 @@ claims:
   - id: breakout-dqn-beats-es
     paper: DQN outperforms ES on Breakout (pixels; about 30 against ES's plateau)
     test: higher_final
-    run_dir: leaderboards/stores/lb-breakout
-    a: dqn
+    run_dir: campaign/stores/breakout
+    a: dqn_zoo
     b: es
     needed_timesteps: 10_000_000
-    note: The paper trains 10M env steps.
+    note: The paper trains 10M env steps; protocols/campaign/breakout.yaml runs 2M (3 seeds), rl-zoo's Atari DQN. At 10M, DQN would cost about 45 CPU h per seed here (16.5 CPU ms per env step once it learns).
   - id: breakout-es-plateau-pixels
     paper: ES plateaus near 1.5 on Breakout (pixels)
     test: plateau
-    run_dir: leaderboards/stores/lb-breakout
+    run_dir: campaign/stores/breakout
     a: es
     value: 1.5
     needed_timesteps: 25_000_000
+    note: The store runs 2M env steps (3 seeds); the paper's ~25M (500 generations) would cost about 18 CPU h per seed here.
   - id: breakout-es-plateau-ram
     paper: ES plateaus near 4 on Breakout (RAM)
     test: plateau
-    run_dir: leaderboards/stores/lb-breakout-ram
+    run_dir: campaign/stores/breakout-ram
     a: es
     value: 4
     needed_timesteps: 25_000_000
+    note: The store runs 5M env steps (3 seeds); the paper's ~25M would cost about 2.6 CPU h per seed here.
   - id: breakout-pretraining-no-help
     paper: ES pretraining brings little to no benefit to DQN on Breakout
     test: sooner
     run_dir: campaign/stores/breakout
     a: es_dqn
-    b: dqn
+    b: dqn_zoo
     expect: no_effect
-    note: No protocol yet; it needs ES->DQN on Breakout at a budget where DQN learns (the paper's 10M steps, about 14 CPU h per DQN seed here).
+    note: "protocols/campaign/breakout.yaml: 500k ES steps (charged) then rl-zoo's Atari DQN, unchanged, to 2M env steps in all, exact transfer, 3 seeds; about 51 CPU h for the store (es_dqn 20, dqn_zoo 26: DQN costs 16.5 CPU ms per env step once it learns). The paper's 10M steps would cost about 45 CPU h per DQN seed."
   - id: halfcheetah-ppo-sooner
     paper: PPO reaches the threshold about 20x faster than ES on HalfCheetah
     test: sooner
-    run_dir: leaderboards/stores/lb-mujoco-halfcheetah
-    a: ppo
+    run_dir: campaign/stores/mujoco-halfcheetah
+    a: ppo_zoo
     b: es
     clock: seconds
     needed_timesteps: 1_000_000
-    note: Only the direction is tested, not the factor; the paper's PPO ran Brax on an accelerator.
+    note: Only the direction is tested, not the factor; the paper's PPO ran Brax on an accelerator. PPO is rl-zoo's tuned HalfCheetah-v3 PPO.
   - id: hopper-ppo-unstable
     paper: PPO is inconsistent across seeds on Hopper, ES more stable
     test: seed_sensitive
-    run_dir: leaderboards/stores/lb-mujoco-hopper
-    a: ppo
+    run_dir: campaign/stores/mujoco-hopper
+    a: ppo_zoo
     b: es
     needed_timesteps: 1_000_000
   - id: walker-ppo-unstable
     paper: PPO is inconsistent across seeds on Walker2d, ES more stable
     test: seed_sensitive
-    run_dir: leaderboards/stores/lb-mujoco-walker2d
-    a: ppo
+    run_dir: campaign/stores/mujoco-walker2d
+    a: ppo_zoo
     b: es
     needed_timesteps: 1_000_000
   - id: halfcheetah-es-stable
     paper: ES is more stable across seeds than PPO on MuJoCo (HalfCheetah)
     test: seed_sensitive
-    run_dir: leaderboards/stores/lb-mujoco-halfcheetah
-    a: ppo
+    run_dir: campaign/stores/mujoco-halfcheetah
+    a: ppo_zoo
     b: es
     needed_timesteps: 1_000_000
   - id: hopper-pretraining-no-help-ppo
     paper: ES pretraining does not improve PPO's training speed (Hopper)
     test: sooner
-    run_dir: leaderboards/stores/lb-mujoco-hopper
+    run_dir: campaign/stores/mujoco-hopper
     a: es_ppo
-    b: ppo
+    b: ppo_zoo_es_net
     expect: no_effect
     needed_timesteps: 1_000_000
+    note: es_ppo (500k ES steps, charged, then rl-zoo's Hopper PPO on the ES network) against the same PPO without the ES phase.

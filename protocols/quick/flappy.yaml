@@ -2,18 +2,20 @@
 #
 # ES with the paper's hyperparameters; DQN with the tuned configuration of
 # protocols/paper/flappy.yaml (`dqn_tuned`, chosen by the tuning store
-# campaign/stores/flappy-tuning; the sources of every value are in that file). Every run is
-# cut at 60 s of training wall-clock time (evaluation excluded) on the 1M-step horizon the
-# paper gives DQN (its epsilon schedule is relative to that horizon). Two runs execute at a
-# time, each on one core. Seconds depend on the machine (the run directory records it; a
-# loaded machine gives fewer steps in 60 s); env steps to the threshold do not.
+# campaign/stores/flappy-tuning; the sources of every value are in that file). Budgets are in
+# env steps, so the results (curves, returns, steps to the threshold) are the same on any
+# machine and under any load; only the seconds move. ES gets 1M env steps (about 15-20 s on
+# one core), DQN 60,000 (about a minute), ES->DQN 270,000 (200,000 of ES, 10,000 of buffer
+# prefill, 60,000 of DQN). DQN's epsilon decays over its first 50,000 steps, as over 5% of the
+# 1M-step horizon the paper gives DQN (exploration_fraction 50,000 / 60,000). Two runs execute
+# at a time, each on one core.
 #
 #   es-bench run protocols/quick/flappy.yaml      # -> runs/quick-flappy/
 name: quick-flappy
-description: ES vs DQN vs ES->DQN on FlappyBird-v0, 60 s of training per run, 2 seeds.
+description: ES vs DQN vs ES->DQN on FlappyBird-v0, 2 seeds, budgets in env steps (ES 1M, DQN 60k, ES->DQN 270k).
 env: {id: FlappyBird-v0}
 seeds: [0, 1]
-budget: {timesteps: 1_000_000, seconds: 60}
+budget: {timesteps: 1_000_000}
 # evaluations at 1000 env steps, then every 15% more (gaps at most 50,000 steps)
 eval: {first_steps: 1000, ratio: 1.15, max_gap_steps: 50_000, episodes: 10, deterministic: true}
 threshold: {definition: paper, fractions: [0.1, 0.25]}   # 25% x optimal 205 = 51.25
@@ -33,6 +35,7 @@ algorithms:
   dqn:
     algo: DQN
     n_envs: 8
+    budget: {timesteps: 60_000}
     hyperparams:
       learning_rate: 1.0e-3
       buffer_size: 50_000
@@ -42,7 +45,7 @@ algorithms:
       train_freq: 1
       gradient_steps: 4
       target_update_interval: 1000
-      exploration_fraction: 0.05
+      exploration_fraction: 0.8333333333333334   # 50,000 of 60,000 steps
       exploration_initial_eps: 1.0
       exploration_final_eps: 0.05
     policy_kwargs: {net_arch: [64, 64], activation_fn: Tanh}
@@ -56,6 +59,7 @@ algorithms:
     # (output layer too) goes into q_net and q_net_target; its observation statistics into a
     # frozen VecNormalize. Epsilon 0.05 from the start, learning_starts 0; the replay buffer
     # is prefilled with 10k steps of the pretrained policy (charged too).
+    budget: {timesteps: 270_000}   # ES 200,000 + prefill 10,000 + DQN 60,000
     pretrain: {from: es, timesteps: 200_000, prefill_steps: 10_000, fine_tune_defaults: false}
     hyperparams:
       learning_rate: 1.0e-3
