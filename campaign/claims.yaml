@@ -105,6 +105,14 @@ claims:
     b: dqn_zoo
     expect: no_effect
     note: "protocols/campaign/breakout.yaml: 500k ES steps (charged) then rl-zoo's Atari DQN, unchanged, to 2M env steps in all, exact transfer, 3 seeds; about 51 CPU h for the store (es_dqn 20, dqn_zoo 26: DQN costs 16.5 CPU ms per env step once it learns). The paper's 10M steps would cost about 45 CPU h per DQN seed."
+  - id: breakout-ram-pretraining-no-help
+    paper: ES pretraining brings little to no benefit to DQN on Breakout (RAM)
+    test: sooner
+    run_dir: campaign/stores/breakout-ram
+    a: es_dqn
+    b: dqn_zoo
+    expect: no_effect
+    note: "protocols/campaign/breakout_ram.yaml: 1.25M ES steps (charged) then rl-zoo's Atari DQN on an MLP, to 5M env steps in all, exact transfer, 3 seeds; about 12 CPU h for the store. The affordable place to test the pretraining claim on Breakout."
   - id: halfcheetah-ppo-sooner
     paper: PPO reaches the threshold about 20x faster than ES on HalfCheetah
     test: sooner
