@@ -122,11 +122,13 @@ def _reproduce_cell(result: Results, s: GroupSummary, run_dir: str) -> str:
 
 
 def _rows(
-    results: Sequence[Results], run_dirs: Sequence[str], with_resolution: bool
+    results: Sequence[Results], run_dirs: Sequence[str], with_resolution: bool, *, complete: bool = True
 ) -> list[list[str]]:
     """The ranked table rows of one env.
 
-    ``run_dirs`` names each result's run directory as ``sources.txt`` does.
+    ``run_dirs`` names each result's run directory as ``sources.txt`` does. ``complete``: the
+    configurations whose every run finished (ranked), else those with runs still to run (in
+    the same order, ``–`` for the rank).
     """
     ranked = []
     source = {id(r): d for r, d in zip(results, run_dirs, strict=True)}
@@ -134,7 +136,7 @@ def _rows(
         fractions = sorted({*result.fractions, LEADERBOARD_FRACTION})
         fractions = [f for f in fractions if f in result.threshold_values]
         for g in result.groups:
-            if g.runs:
+            if g.runs and (not g.unfinished) == complete:
                 ranked.append((result, summarize(g, fractions)))
     ranked.sort(key=lambda item: _rank_key(*item))
     rows = []
@@ -147,7 +149,7 @@ def _rows(
             resolution = [conditions.resolution_text(s.group.runs, LEADERBOARD_FRACTION)]
         rows.append(
             [
-                str(rank),
+                str(rank) if complete else "–",
                 s.group.label,
                 f"`{result.protocol_name}`",
                 budget_text(result.protocol, s.group.entry, s.group.grid_point),
@@ -248,8 +250,18 @@ def _env_page(env_id: str, results: Sequence[Results], run_dirs: Sequence[str], 
     ]
     for note in notes:
         lines += [note, ""]
+    lines += [markdown_table(header, _rows(results, run_dirs, with_resolution))]
+    in_progress = _rows(results, run_dirs, with_resolution, complete=False)
+    if in_progress:
+        lines += [
+            "## Configurations with runs still to run (not ranked)",
+            "",
+            "Their rows show the seeds finished so far (`⚠ incomplete [n/N runs finished]`); they "
+            "join the ranking when the store's last run of the configuration finishes.",
+            "",
+            markdown_table(header, in_progress),
+        ]
     lines += [
-        markdown_table(header, _rows(results, run_dirs, with_resolution)),
         "## Stores: how long each took and on what",
         "",
         "Each `es-bench run` session that ran some of the rows' runs: when it started, its wall "

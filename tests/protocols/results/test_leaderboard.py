@@ -62,11 +62,16 @@ def test_table_rows_ranked_with_provenance(boards):
     _, out, _ = boards
     text = (out / "FlappyBird-v0.md").read_text(encoding="utf-8")
     rows = [line for line in text.splitlines() if line.startswith("| ") and line[2].isdigit()]
-    assert len(rows) == 8  # 4 configurations x 2 run directories
+    assert len(rows) == 6  # 3 complete configurations x 2 run directories
     labels = [r.split("|")[2].strip() for r in rows]
-    # ranked by median env steps to 25%: es[sigma=0.01] 25,000, es_dqn 50,000, dqn 85,000,
-    # sigma=0.1 never
-    assert labels == ["es[sigma=0.01]"] * 2 + ["es_dqn"] * 2 + ["dqn"] * 2 + ["es[sigma=0.1]"] * 2
+    # ranked by median env steps to 25%: es[sigma=0.01] 25,000, es_dqn 50,000, sigma=0.1 never
+    assert labels == ["es[sigma=0.01]"] * 2 + ["es_dqn"] * 2 + ["es[sigma=0.1]"] * 2
+    # dqn's seed 4 failed (it runs again on the next `es-bench run`): not ranked, below the ranking
+    ranking, in_progress = text.split("## Configurations with runs still to run (not ranked)")
+    assert "| dqn |" not in ranking
+    unranked = [line for line in in_progress.splitlines() if line.startswith("| – |")]
+    assert [r.split("|")[2].strip() for r in unranked] == ["dqn"] * 2
+    assert all("⚠ incomplete [4/5 runs finished]" in r for r in unranked)
     first = [c.strip() for c in rows[0].strip("|").split("|")]
     assert first == [
         "1",
@@ -100,7 +105,7 @@ def _page(root: Path, **kw) -> tuple[str, list[list[str]]]:
     rows = [
         dict(zip(titles, (c.strip() for c in line.strip("|").split("|")), strict=True))
         for line in text.splitlines()
-        if line.startswith("| ") and line[2].isdigit()
+        if line.startswith("| ") and (line[2].isdigit() or line.startswith("| – |"))
     ]
     return text, rows
 
@@ -109,7 +114,8 @@ def test_ranked_by_env_steps_not_seconds(tmp_path):
     # es_dqn takes 50 s to 25% (es[sigma=0.01]: 25 s) but at 100 steps per second only 5,000
     # env steps (es[sigma=0.01]: 25,000): it ranks first
     _, rows = _page(tmp_path, steps_scale={"es_dqn": 0.1})
-    assert [r["algorithm"] for r in rows] == ["es_dqn", "es[sigma=0.01]", "dqn", "es[sigma=0.1]"]
+    ranked = [r["algorithm"] for r in rows if r["rank"] != "–"]
+    assert ranked == ["es_dqn", "es[sigma=0.01]", "es[sigma=0.1]"]  # dqn has a run to run: unranked
     assert rows[0]["time to 25% [env steps] median [n/N]"] == "5,000 [4/4]"
     assert rows[0]["time to 25% [s] median [n/N]"] == "50 [4/4]"
     assert rows[0]["time to 25% [CPU s] median [n/N]"] == "100 [4/4]"
@@ -157,7 +163,7 @@ def test_provenance_and_command_are_those_of_the_sessions_that_ran_the_row(tmp_p
         for r in (
             dict(zip(titles, (c.strip() for c in line.strip("|").split("|")), strict=True))
             for line in text.splitlines()
-            if line.startswith("| ") and line[2].isdigit()
+            if line.startswith("| ") and (line[2].isdigit() or line.startswith("| – |"))
         )
     }
     first = "`es-bench run protocols/quick/tiny.yaml --out runs/one`"
