@@ -124,14 +124,11 @@ def _info_dicts(keys: tuple[str, ...], values: list[list[Any]], n: int) -> list[
     return [{**dict(zip(keys, row, strict=True)), _TRUNCATED: False} for row in zip(*values, strict=True)]
 
 
-def _value_dicts(keys: tuple[str, ...], values: list[list[Any]], n: int) -> list[dict[str, Any]]:
-    """One dict per row: ``keys`` with row ``i``'s ``values`` (``n`` rows)."""
-    if len(keys) == 2:
-        k0, k1 = keys
-        return [{k0: a, k1: b} for a, b in zip(*values, strict=True)]
-    if not keys:
-        return [{} for _ in range(n)]
-    return [dict(zip(keys, row, strict=True)) for row in zip(*values, strict=True)]
+def _time_limit_truncations(terminated: np.ndarray, truncated: np.ndarray, ended: np.ndarray) -> list[bool]:
+    """``TimeLimit.truncated`` of the sub-envs ``ended``: truncated and not terminated."""
+    if not np.count_nonzero(truncated):  # the common case: no episode reached its time limit
+        return [False] * len(ended)
+    return (truncated > terminated)[ended].tolist()
 
 
 def _discrete_range(space: spaces.Space) -> tuple[int, int] | None:
@@ -139,6 +136,46 @@ def _discrete_range(space: spaces.Space) -> tuple[int, int] | None:
     if isinstance(space, spaces.Discrete):
         return int(space.start), int(space.start) + int(space.n)
     return None
+
+
+def _outside(actions: np.ndarray, low: int, stop: int) -> bool:
+    """Whether ``actions.min() < low or actions.max() >= stop``, in cheap NumPy calls.
+
+    For int64 actions (what SB3's policies give) it is one comparison: ``a - low`` read as an
+    unsigned integer is below ``stop - low`` exactly when ``low <= a < stop`` (below ``low`` it
+    wraps around to a huge value; the usual range-check trick, exact in modular arithmetic).
+    Two reductions cost several times more. Other dtypes keep ``min`` and ``max`` (their NaN
+    handling is not that of elementwise comparisons).
+    """
+    if actions.dtype == np.int64:
+        shifted = actions if low == 0 else actions - np.array(low)
+        return bool(np.count_nonzero(shifted.view(np.uint64) >= np.array(stop - low, dtype=np.uint64)))
+    return bool(actions.min() < low or actions.max() >= stop)
+
+
+class RoundedReturns(dict):
+    """``round(r, 6)`` of episode returns (the Monitor's ``info["episode"]["r"]``), remembered.
+
+    ``rounded[r]`` is ``round(r, 6)``. Python's ``round`` of a float to 6 digits costs about a
+    microsecond; episode returns repeat (sums of the same few rewards), so a dict look-up gives
+    most of them. Only values whose float equality is bit equality are kept (not 0.0, which
+    equals -0.0, nor NaN), so the result is always bit for bit ``round(r, 6)``.
+
+    Args:
+        max_size: Entries kept; the dict starts over when it is full.
+    """
+
+    def __init__(self, max_size: int = 1 << 16):
+        super().__init__()
+        self.max_size = max_size
+
+    def __missing__(self, r: float) -> float:
+        value = round(r, 6)
+        if r != 0.0 and r == r:  # r == r: not NaN
+            if len(self) >= self.max_size:
+                self.clear()
+            self[r] = value
+        return value
 
 
 #: Whether this Python's ``sum`` of floats is compensated (Neumaier, CPython >= 3.12) or plain.
@@ -188,9 +225,10 @@ class EpisodeSums:
             c = self.compensation[rows]
             total = np.where((c != 0) & np.isfinite(c), total + c, total)
             self.compensation[rows] = 0.0
-        lengths = (self.steps - self.start[rows]).tolist()
         self.total[rows] = 0.0
-        self.start[rows] = self.steps
+        steps = self.steps
+        lengths = [steps - start for start in self.start[rows].tolist()]  # few rows: cheaper in Python
+        self.start[rows] = steps
         return total.tolist(), lengths
 
     def clear(self) -> None:
@@ -310,6 +348,8 @@ class NativeVecEnv(VecEnv):
         step_arrays = getattr(venv, "step_arrays", None)
         self._step_arrays = None if isinstance(venv, VectorWrapper) else step_arrays
         self._discrete = _discrete_range(action_space)
+        self._action_batch_shape = (n_envs, *(action_space.shape or ()))
+        self._rounded = RoundedReturns()
         # the Monitor of each sub-env
         self.t_start = time.time()
         self._sums = EpisodeSums(n_envs)
@@ -445,22 +485,31 @@ class NativeVecEnv(VecEnv):
         if final_obs.dtype != self._obs_dtype:
             final_obs = final_obs.astype(self._obs_dtype)
         rows = ended.tolist()
-        finals = _value_dicts(keys, [r.final_info[key].tolist() for key in keys], len(rows))
-        truncations = (r.truncated > r.terminated)[ended].tolist()  # truncated and not terminated
+        truncations = _time_limit_truncations(r.terminated, r.truncated, ended)
         returns, lengths = self._sums.take(ended)
         elapsed = time.time() - self.t_start
         t_episode = round(elapsed, 6)
+        rounded = self._rounded
         reset_infos = self.reset_infos
-        for i, step_info, ret, length, truncation, last_obs in zip(
-            rows, finals, returns, lengths, truncations, final_obs, strict=True
+        pair = len(keys) == 2  # FlappyBird-v0's score and frames: one dict display per episode
+        k0, k1 = keys if pair else ("", "")
+        # each episode's step info values
+        values = zip(*(r.final_info[key].tolist() for key in keys), strict=True) if keys else [()] * len(rows)
+        # one loop per episode, everything built in place: per-episode Python work is the cost here
+        for i, step_values, ret, length, truncation, last_obs in zip(
+            rows, values, returns, lengths, truncations, final_obs, strict=True
         ):
-            reset_info = infos[i]
+            reset_info = infos[i]  # built for the new episode; reset_infos takes it
             del reset_info[_TRUNCATED]
-            step_info["episode"] = {"r": round(ret, 6), "l": length, "t": t_episode}
-            step_info[_TRUNCATED] = truncation
-            step_info["terminal_observation"] = last_obs
-            infos[i] = step_info
             reset_infos[i] = reset_info
+            episode = {"r": rounded[ret], "l": length, "t": t_episode}
+            if pair:
+                a, b = step_values
+                infos[i] = {k0: a, k1: b, "episode": episode, _TRUNCATED: truncation,
+                            "terminal_observation": last_obs}
+            else:
+                infos[i] = {**dict(zip(keys, step_values, strict=True)), "episode": episode,
+                            _TRUNCATED: truncation, "terminal_observation": last_obs}
         self._episode_log.append((rows, returns, lengths, elapsed))
 
     def close(self) -> None:
@@ -543,20 +592,18 @@ class NativeVecEnv(VecEnv):
 
     def _check_actions(self, actions: Any) -> np.ndarray:
         """The actions as a ``(n_envs, *action_shape)`` array; Discrete values checked."""
-        space = self.action_space
         actions = np.asarray(actions)
-        shape = (self.num_envs, *(space.shape or ()))
+        shape = self._action_batch_shape
         if actions.shape != shape:
             if actions.size != int(np.prod(shape)):
                 raise ValueError(f"actions must have shape {shape}, got {actions.shape}")
             actions = actions.reshape(shape)
-        if self._discrete is not None:
+        if self._discrete is not None and _outside(actions, *self._discrete):
             low, stop = self._discrete
-            if actions.min() < low or actions.max() >= stop:
-                raise ValueError(
-                    f"invalid actions {actions.tolist()}; {self.env_id} actions are "
-                    f"integers in [{low}, {stop - 1}]"
-                )
+            raise ValueError(
+                f"invalid actions {actions.tolist()}; {self.env_id} actions are "
+                f"integers in [{low}, {stop - 1}]"
+            )
         return actions
 
 

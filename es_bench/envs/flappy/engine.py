@@ -12,6 +12,11 @@ whole step at once from look-up tables built from those rules
 (:mod:`es_bench.envs.flappy.tables`): bird y, pipe positions and the bird's motion state are
 small integers, and the death checks of all frames of a step are bit masks.
 
+At 64 birds a step costs the number of NumPy calls it makes, not the arithmetic, so the state
+is laid out to need few calls: every integer of a bird is one row of one ``int64`` array (a new
+episode is one row write), the pipes are kept ordered from the next pipe on (the next pipe is a
+fixed column, not an index to look up), and the observation is one gather from one table.
+
 Differences from PLE, on purpose: velocity and thrust are reset at every episode start (PLE keeps
 the velocity of the previous episode); gaps are drawn from each sub-env's own
 ``numpy.random.Generator`` in blocks of :data:`~es_bench.envs.flappy.constants.GAP_BUFFER`.
@@ -33,19 +38,56 @@ from es_bench.envs.flappy.rules import BIRD_START, draw_gaps
 
 DEFAULT_GAP_BLOCKS = 4  # blocks drawn per refill: a quarter of the random-draw calls
 
+# Columns of FlappyEngine._state (one row per bird). The pipes are ranked from the bird: rank 0
+# is the next pipe (the first, in PLE's cyclic order, still ahead of the bird), rank 1 the one
+# after it, rank 2 the one behind (the only one that can leave the screen).
+_Y = 0  # bird y + Y_BIAS
+_CODE = 1  # the bird's motion state code (physics.state_code)
+_X = 2  # pipe codes of ranks 0, 1, 2 (3 columns)
+_GAP = 5  # gap tops of ranks 0, 1, 2 (3 columns)
+_SCORE = 8  # pipes passed in the episode
+_FRAMES = 9  # frames played in the episode
+_NEXT = 10  # PLE's index (0-2) of the next pipe
+_COLUMNS = 11
+_PIPES = slice(_X, _GAP + C.N_PIPES)  # the x and gap columns, rotated together
+# the pipe columns after the next pipe is passed: ranks 1, 2, 0 become ranks 0, 1, 2
+_ROTATED = np.array([1, 2, 0, 4, 5, 3])
+_AFTER = (np.arange(C.N_PIPES) + 1) % C.N_PIPES  # PLE's index of the pipe after each pipe
+_PIPE_COLS = np.arange(C.N_PIPES)
+# the state column each observation feature is looked up from
+_FEATURE_SOURCE = np.array([_Y, _CODE, _X, _GAP, _GAP, _X + 1, _GAP + 1, _GAP + 1])
+
+
+def _int0(value: int) -> np.ndarray:
+    """``value`` as a 0-d int64 array, the integer operand of the engine's array arithmetic.
+
+    NumPy 2 adds about half a microsecond to every ufunc call with a Python ``int`` operand
+    (it checks which dtype the "weak" scalar fits); a 0-d int64 array gives the same int64
+    result without that check. At 64 birds the step's dozens of such calls add up.
+    """
+    return np.array(value, dtype=np.int64)
+
+
+_ONE = _int0(1)
+_TWO = _int0(2)
+_N_PIPES = _int0(C.N_PIPES)
+_ROW = _int0(T.ROW)
+_CODE_STEP = _int0(T.CODE_STEP)
+_RECYCLE_CHECK = _int0(T.RECYCLE_BELOW_CODE - T.CODE_STEP)  # see FlappyEngine._move_pipes
+_PASSED_MAX = _int0(T.PASSED_MAX_CODE)
+
 
 class FlappyEngine:
     """State and rules of ``num_envs`` independent Flappy Bird games.
 
     Attributes:
         alive: Whether each bird is alive.
-        score: Pipes passed in the current episode.
-        frames: Frames played in the current episode.
         invincible: Analysis only: birds never die (used to count the pipes of an episode).
 
-    The bird and pipe state is stored as integer codes (see :mod:`.tables`); the properties
-    :attr:`y`, :attr:`vel`, :attr:`thrust`, :attr:`flapped` and :attr:`pipe_x` give it in
-    PLE's units.
+    The bird and pipe state is stored as integer codes (see :mod:`.tables`), one row of
+    ``_state`` per bird (see the column constants above); the properties :attr:`score`,
+    :attr:`frames`, :attr:`y`, :attr:`vel`, :attr:`thrust`, :attr:`flapped`, :attr:`pipe_x`
+    and :attr:`pipe_gap_top` give it in PLE's units and PLE's pipe order.
     """
 
     def __init__(
@@ -78,33 +120,61 @@ class FlappyEngine:
         # (the paper scheme): then the reward needs one look-up fewer
         self._pipe_adds = bool(np.array_equal(self._reward[self._scored:],
                                               self._reward[: self._scored] + 1.0))
-        self._yb = np.full(n, T.START_Y, dtype=np.int64)
-        self._start_code = _START_CODE
-        self._code = np.full(n, self._start_code, dtype=np.intp)
-        self._xb = np.tile(np.asarray(T.INITIAL_CODES, dtype=np.int64), (n, 1))
-        self.pipe_gap_top = np.zeros((n, C.N_PIPES), dtype=np.int64)
+        self._after_stride = _int0(self.frame_skip + 1)  # see tables.StepTables.dy
+        self._init_state(n)
+        self._init_gaps(n, int(gap_blocks))
         self.alive = np.ones(n, dtype=bool)
-        self.score = np.zeros(n, dtype=np.int64)
-        self.frames = np.zeros(n, dtype=np.int64)
         self.invincible = False
-        self.gap_blocks = int(gap_blocks)
-        self._gap_buffer = np.zeros((n, C.GAP_BUFFER * self.gap_blocks), dtype=np.int16)
-        self._gap_next = np.zeros(n, dtype=np.int64)
-        # where a new episode takes its 3 gaps from, for every value of _gap_next: there, or at
+
+    def _init_state(self, n: int) -> None:
+        """The state array of ``n`` new birds and the views the step works on."""
+        self._start_row = np.zeros(_COLUMNS, dtype=np.int64)  # a new episode, gaps aside
+        self._start_row[[_Y, _CODE]] = T.START_Y, _START_CODE  # velocity 0, a flap armed (PLE)
+        self._start_row[_X:_X + C.N_PIPES] = T.INITIAL_CODES  # next pipe: PLE's pipe 0
+        self._state = np.tile(self._start_row, (n, 1))
+        s = self._state
+        # views, written in place (the arrays are never replaced)
+        self._yb, self._code = s[:, _Y], s[:, _CODE]
+        self._x, self._x_next, self._x_behind = s[:, _X:_X + C.N_PIPES], s[:, _X], s[:, _X + 2]
+        self._pipe_x_columns = (self._x_next, s[:, _X + 1], self._x_behind)
+        self._gaps, self._gap_next, self._gap_behind = s[:, _GAP:_GAP + C.N_PIPES], s[:, _GAP], s[:, _GAP + 2]
+        self._pipes = s[:, _PIPES]
+        self._score, self._frames, self._next_slot = s[:, _SCORE], s[:, _FRAMES], s[:, _NEXT]
+        # the observation is lut.values[flat state[_obs_index] + _obs_offset] (see observation)
+        self._flat_state = s.ravel()
+        self._obs_index = np.arange(n)[:, None] * _COLUMNS + _FEATURE_SOURCE
+        self._obs_offset = np.tile(_FEATURE_OFFSETS, (n, 1))  # full shape: no broadcasting
+
+    def _init_gaps(self, n: int, gap_blocks: int) -> None:
+        """Every bird's buffer of gaps (filled from its generator at its first reset)."""
+        self.gap_blocks = gap_blocks
+        width = C.GAP_BUFFER * gap_blocks
+        self._gap_buffer = np.zeros((n, width), dtype=np.int16)
+        self._gap_flat = self._gap_buffer.ravel()  # a view: _refill writes rows in place
+        # _gap_triples[p]: the 3 gaps from _gap_flat[p] on (a view, one gather for a new episode)
+        self._gap_triples = np.lib.stride_tricks.sliding_window_view(self._gap_flat, C.N_PIPES)
+        self._gap_row_start = np.arange(n) * width  # where each bird's buffer starts in _gap_flat
+        self._gap_width = _int0(width)
+        self._gap_pos = np.zeros(n, dtype=np.int64)  # each bird's next gap in its buffer
+        # where a new episode takes its 3 gaps from, for every value of _gap_pos: there, or at
         # the next block when fewer than 3 are left in this one (the scalar engine's rule)
-        width = self._gap_buffer.shape[1]
         pos = np.arange(width + 1)
         block_end = (pos // C.GAP_BUFFER + 1) * C.GAP_BUFFER
         self._start_gap_pos = np.where(pos + C.N_PIPES > block_end, block_end, pos)
-        self._initial_codes = np.asarray(T.INITIAL_CODES, dtype=np.int64)
+        self._last_start = _int0(width - C.N_PIPES)  # the last start with 3 gaps in the buffer
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._rows3 = np.arange(n) * C.N_PIPES
-        self._next_pipe = np.zeros(n, dtype=np.intp)  # index of the next pipe (cyclic order)
-        self._after_next = (np.arange(C.N_PIPES) + 1) % C.N_PIPES
-        self._before = (np.arange(C.N_PIPES) - 1) % C.N_PIPES
-        self._pipe_cols = np.arange(C.N_PIPES)[None, :]
 
     # ------------------------------------------------------------- state views
+    @property
+    def score(self) -> np.ndarray:
+        """Pipes passed in the current episode, int64 ``(num_envs,)`` (a view of the state)."""
+        return self._score
+
+    @property
+    def frames(self) -> np.ndarray:
+        """Frames played in the current episode, int64 ``(num_envs,)`` (a view of the state)."""
+        return self._frames
+
     @property
     def y(self) -> np.ndarray:
         """Bird centre y (pixels, down is positive), float64 ``(num_envs,)``."""
@@ -127,25 +197,31 @@ class FlappyEngine:
 
     @property
     def pipe_x(self) -> np.ndarray:
-        """Pipe centre x, float64 ``(num_envs, 3)``: the exact values PLE's arithmetic gives."""
-        return T.pipe_positions()[self._xb]
+        """Pipe centre x, float64 ``(num_envs, 3)`` in PLE's pipe order (the exact floats PLE gives)."""
+        return T.pipe_positions()[self._in_pipe_order(self._x)]
+
+    @property
+    def pipe_gap_top(self) -> np.ndarray:
+        """Pipe gap top y, int64 ``(num_envs, 3)`` in PLE's pipe order (a copy)."""
+        return self._in_pipe_order(self._gaps)
+
+    def _in_pipe_order(self, ranked: np.ndarray) -> np.ndarray:
+        """Columns of the pipe ranks (next pipe first) put back in PLE's pipe order."""
+        rank_of_pipe = (_PIPE_COLS[None, :] - self._next_slot[:, None]) % C.N_PIPES
+        return np.take_along_axis(ranked, rank_of_pipe, axis=1)
 
     def set_bird_state(self, y: np.ndarray, vel: np.ndarray, thrust: np.ndarray,
                        flapped: np.ndarray) -> None:
         """Set every bird's motion state (used by the planner); ``y`` must be integers."""
-        self._yb = np.rint(np.asarray(y, dtype=np.float64)).astype(np.int64) + T.Y_BIAS
-        self._code = state_code(np.asarray(vel, dtype=np.float64), np.asarray(thrust, bool),
-                                np.asarray(flapped, bool))
+        self._yb[:] = np.rint(np.asarray(y, dtype=np.float64)).astype(np.int64) + T.Y_BIAS
+        self._code[:] = state_code(np.asarray(vel, dtype=np.float64), np.asarray(thrust, bool),
+                                   np.asarray(flapped, bool))
 
     def copy_pipes(self, src: FlappyEngine, src_row: int | slice, dst_rows: int | slice) -> None:
         """Copy the pipes, gap sequence and episode counters of ``src`` rows (used by the planner)."""
-        self._xb[dst_rows] = src._xb[src_row]
-        self.pipe_gap_top[dst_rows] = src.pipe_gap_top[src_row]
+        self._state[dst_rows, _X:] = src._state[src_row, _X:]  # pipes, score, frames, next pipe
         self._gap_buffer[dst_rows] = src._gap_buffer[src_row]
-        self._gap_next[dst_rows] = src._gap_next[src_row]
-        self._next_pipe[dst_rows] = src._next_pipe[src_row]
-        self.score[dst_rows] = src.score[src_row]
-        self.frames[dst_rows] = src.frames[src_row]
+        self._gap_pos[dst_rows] = src._gap_pos[src_row]
 
     # ------------------------------------------------------------------ reset
     def reset(
@@ -170,43 +246,38 @@ class FlappyEngine:
         idx = np.asarray(indices, dtype=np.intp)
         if idx.size == 0:
             return
-        self._yb[idx] = T.START_Y
-        self._code[idx] = self._start_code  # velocity 0, a flap armed: PLE starts with a flap
-        self._xb[idx] = self._initial_codes
-        self._next_pipe[idx] = 0
-        self.pipe_gap_top[idx] = self._take_start_gaps(idx)
+        gaps = self._take_start_gaps(idx)
+        self._state[idx] = self._start_row  # bird, pipe x, counters, next pipe: one write
+        self._gaps[idx] = gaps
         self.alive[idx] = True
-        self.score[idx] = 0
-        self.frames[idx] = 0
 
     def _refill(self, i: int) -> None:
         rng = self._rngs[i]
         assert rng is not None
         # one draw of k blocks gives the same numbers as k draws of one block
         self._gap_buffer[i] = draw_gaps(rng, self._gap_buffer.shape[1])
-        self._gap_next[i] = 0
+        self._gap_pos[i] = 0
 
     def _take_start_gaps(self, idx: np.ndarray) -> np.ndarray:
         """The 3 gaps of a new episode; a block with fewer than 3 left is skipped."""
-        pos = self._start_gap_pos[self._gap_next[idx]]
-        last = self._gap_buffer.shape[1] - C.N_PIPES  # the last start with 3 gaps in the buffer
-        if pos.max() > last:  # rare: once every gap_blocks * GAP_BUFFER gaps per bird
-            short = pos > last
+        pos = self._start_gap_pos[self._gap_pos[idx]]
+        if np.count_nonzero(pos > self._last_start):  # rare: once every gap_blocks * GAP_BUFFER gaps
+            short = pos > self._last_start
             for i in idx[short]:
                 self._refill(int(i))
             pos[short] = 0
-        gaps = self._gap_buffer[idx[:, None], pos[:, None] + self._pipe_cols]
-        self._gap_next[idx] = pos + C.N_PIPES
-        return gaps
+        self._gap_pos[idx] = pos + _N_PIPES
+        return self._gap_triples[self._gap_row_start[idx] + pos]
 
     def _take_gaps(self, idx: np.ndarray) -> np.ndarray:
-        pos = self._gap_next[idx]
-        if pos.max() >= self._gap_buffer.shape[1]:  # rare: a bird used up its buffer of gaps
-            for i in idx[pos >= self._gap_buffer.shape[1]]:
+        """The next gap of each bird ``idx`` (a recycled pipe's), refilling used-up buffers."""
+        pos = self._gap_pos[idx]
+        if np.count_nonzero(pos >= self._gap_width):  # rare: a bird used up its buffer of gaps
+            for i in idx[pos >= self._gap_width]:
                 self._refill(int(i))
-            pos = self._gap_next[idx]
-        self._gap_next[idx] = pos + 1
-        return self._gap_buffer[idx, pos]
+            pos = self._gap_pos[idx]
+        self._gap_pos[idx] = pos + _ONE
+        return self._gap_flat[self._gap_row_start[idx] + pos]
 
     # ------------------------------------------------------------------- step
     def step(
@@ -229,18 +300,16 @@ class FlappyEngine:
         """
         t = self._t
         live = self.alive if mask is None else self.alive & mask
-        partial = not live.all()
-        case = self._code * 2 + flap
-        n1 = self._rows3 + self._next_pipe
-        x_next = self._xb.ravel()[n1]
+        partial = np.count_nonzero(live) < self.num_envs
+        case = self._code * _TWO + flap
+        x_next = self._x_next
         if self.invincible:
             dead = np.zeros(self.num_envs, dtype=t.played.dtype)
         else:
-            at_y = case * T.ROW + self._yb
-            at_gap = at_y - self.pipe_gap_top.ravel()[n1]
-            dead = (t.gap[at_gap] & t.window[x_next]) | t.bounds[at_y]
+            at_y = case * _ROW + self._yb
+            dead = (t.gap[at_y - self._gap_next] & t.window[x_next]) | t.bounds[at_y]
         played = t.played[dead]
-        died = dead != 0
+        died = dead.astype(bool)
         passed = t.score_frame[x_next] < played
         if self._pipe_adds:  # rules.step_reward, tabulated
             reward = self._reward[dead] + passed
@@ -251,16 +320,16 @@ class FlappyEngine:
             died &= live
             passed &= live
             reward = np.where(live, reward, 0.0)
-        after = case * (self.frame_skip + 1) + played
+        after = case * self._after_stride + played
         self._yb += t.dy[after]
-        self._code = t.code[after]
-        self._move_pipes(played, n1)
+        self._code[:] = t.code[after]
+        self._move_pipes(played)
         self.alive = self.alive & ~died if partial else ~died
-        self.frames += played
-        self.score += passed
+        self._frames += played
+        self._score += passed
         return reward, died, passed
 
-    def _move_pipes(self, played: np.ndarray, next_flat: np.ndarray) -> None:
+    def _move_pipes(self, played: np.ndarray) -> None:
         """Move pipes by the frames played, recycling the one that left the screen (PLE order).
 
         Pipes keep their cyclic order, so the only pipe that can leave the screen is the one
@@ -268,24 +337,34 @@ class FlappyEngine:
         that moved ``p`` frames was checked last one frame earlier, at its code plus 10, and a
         pipe that did not move has ``x >= -56`` (so no test of ``played > 0`` is needed).
         """
-        xb = self._xb
-        xb -= (T.CODE_STEP * played)[:, None]
-        flat = xb.ravel()
-        prev_flat = self._rows3 + self._before[self._next_pipe]
-        recycle = flat[prev_flat] < T.RECYCLE_BELOW_CODE - T.CODE_STEP
-        if recycle.any():
-            rows = np.flatnonzero(recycle)
-            at = prev_flat[rows]
-            # its code at the start of the step was flat[at] + CODE_STEP * played; it is recycled at
-            # frame first = max((start - RECYCLE_BELOW_CODE) // CODE_STEP + 1, 0) and then moves
-            # played - first frames, which is min((RECYCLE_BELOW_CODE - 1 - flat[at]) // CODE_STEP,
-            # played) (the same integers, in fewer NumPy calls)
-            moved = np.minimum((T.RECYCLE_BELOW_CODE - 1 - flat[at]) // T.CODE_STEP, played[rows])
-            flat[at] = T.RECYCLE_CODE - T.CODE_STEP * moved
-            self.pipe_gap_top.ravel()[at] = self._take_gaps(rows)
+        shift = _CODE_STEP * played
+        for x in self._pipe_x_columns:  # cheaper than one broadcast over the (n, 3) view
+            x -= shift
+        recycled = (self._x_behind < _RECYCLE_CHECK).nonzero()[0]
+        if len(recycled):  # some bird's pipe on nearly every step
+            self._recycle(recycled, played)
         # the next pipe is the first, in cyclic order, whose right edge is ahead of the bird
-        passed = flat[next_flat] <= T.PASSED_MAX_CODE
-        self._next_pipe = np.where(passed, self._after_next[self._next_pipe], self._next_pipe)
+        passed = (self._x_next <= _PASSED_MAX).nonzero()[0]
+        if len(passed):
+            self._rank_pipes_after_passing(passed)
+
+    def _recycle(self, rows: np.ndarray, played: np.ndarray) -> None:
+        """Move the pipe behind the bird in ``rows`` back to the right, with a new gap.
+
+        Its code at the start of the step was ``x + CODE_STEP * played``; it is recycled at
+        frame ``max((start - RECYCLE_BELOW_CODE) // CODE_STEP + 1, 0)`` and then moves the rest
+        of the step, ``min((RECYCLE_BELOW_CODE - 1 - x) // CODE_STEP, played)`` frames (the same
+        integers, in fewer NumPy calls; the first term is tabulated, see _FRAMES_AFTER_RECYCLING).
+        """
+        frames_after = _FRAMES_AFTER_RECYCLING[self._x_behind[rows] + _FRAMES_AFTER_RECYCLING_SHIFT]
+        moved = np.minimum(frames_after, played[rows])
+        self._x_behind[rows] = _RECYCLED_CODE[moved]
+        self._gap_behind[rows] = self._take_gaps(rows)
+
+    def _rank_pipes_after_passing(self, rows: np.ndarray) -> None:
+        """The birds ``rows`` passed their next pipe: it goes to rank 2, the others move up."""
+        self._pipes[rows] = self._pipes[rows][:, _ROTATED]
+        self._next_slot[rows] = _AFTER[self._next_slot[rows]]
 
     # ----------------------------------------------------------- observation
     def game_state(self) -> np.ndarray:
@@ -294,73 +373,58 @@ class FlappyEngine:
         Columns: player y, player velocity, next pipe horizontal distance (pipe centre minus
         bird x), next pipe gap top y, next pipe gap bottom y, then the same three for the pipe
         after it. "Next" pipes are the two nearest pipes whose right edge is still ahead of the
-        bird's x (PLE's rule); pipes keep their cyclic order, so they are found by index.
+        bird's x (PLE's rule): ranks 0 and 1.
         """
-        n1 = self._rows3 + self._next_pipe
-        n2 = self._rows3 + self._after_next[self._next_pipe]
-        px = self.pipe_x.ravel()
-        gap = self.pipe_gap_top.ravel()
+        px = T.pipe_positions()
         out = np.empty((self.num_envs, N_FEATURES), dtype=np.float64)
         out[:, 0] = self.y
         out[:, 1] = self.vel
-        out[:, 2] = px[n1] - C.BIRD_X
-        out[:, 3] = gap[n1]
+        out[:, 2] = px[self._x_next] - C.BIRD_X
+        out[:, 3] = self._gap_next
         out[:, 4] = out[:, 3] + C.PIPE_GAP
-        out[:, 5] = px[n2] - C.BIRD_X
-        out[:, 6] = gap[n2]
+        out[:, 5] = px[self._x[:, 1]] - C.BIRD_X
+        out[:, 6] = self._gaps[:, 1]
         out[:, 7] = out[:, 6] + C.PIPE_GAP
         return out
 
     def observation(self, normalize: bool) -> np.ndarray:
-        """The observations as a C-contiguous float32 ``(num_envs, 8)`` array.
+        """The observations as a new C-contiguous float32 ``(num_envs, 8)`` array.
 
         Equal, bit for bit, to ``normalize_features(game_state()).astype(np.float32)`` (or the
         raw features): every feature is a function of one stored integer (bird y, state code,
         pipe code, gap top), so its float32 values come from look-up tables computed with
-        that same formula.
+        that same formula. The tables are laid end to end in one array, so the 8 features of
+        every bird are one gather: state integer plus the offset of the feature's table.
         """
         lut = _feature_tables(normalize)
-        n1 = self._rows3 + self._next_pipe
-        n2 = self._rows3 + self._after_next[self._next_pipe]
-        xb = self._xb.ravel()
-        gap = self.pipe_gap_top.ravel()
-        out = np.empty((self.num_envs, N_FEATURES), dtype=np.float32)
-        out[:, 0] = lut.y[self._yb]
-        out[:, 1] = lut.vel[self._code]
-        out[:, 2] = lut.dist[xb[n1]]
-        out[:, 3:5] = lut.gap[gap[n1]]
-        out[:, 5] = lut.dist[xb[n2]]
-        out[:, 6:8] = lut.gap[gap[n2]]
-        return out
-
-    def observe_new_episodes(self, obs: np.ndarray, idx: np.ndarray, normalize: bool) -> None:
-        """Write the observations of the sub-envs ``idx``, just :meth:`reset`, into rows of ``obs``.
-
-        The same values :meth:`observation` gives them, with fewer NumPy calls: a new episode's
-        bird and first two pipes are at their start, only the gaps differ.
-        """
-        lut = _feature_tables(normalize)
-        gaps = self.pipe_gap_top[idx]
-        rows = np.empty((len(idx), N_FEATURES), dtype=np.float32)
-        rows[:] = lut.start
-        rows[:, 3:5] = lut.gap[gaps[:, 0]]
-        rows[:, 6:8] = lut.gap[gaps[:, 1]]
-        obs[idx] = rows
+        return lut.values[self._flat_state[self._obs_index] + self._obs_offset]
 
 
 _VEL_OF_CODE = T.vel_of_code()
 _START_CODE = int(state_code(*(np.array([v]) for v in BIRD_START[1:]))[0])  # a new bird's state code
+# (RECYCLE_BELOW_CODE - 1 - x) // CODE_STEP at _FRAMES_AFTER_RECYCLING_SHIFT + x (FlappyEngine._recycle;
+# a table look-up is cheaper than the floor division). A pipe behind the bird starts a step at a
+# code >= RECYCLE_BELOW_CODE - CODE_STEP >= 0 (else it was recycled) and moves at most
+# MAX_VECTOR_FRAME_SKIP frames, so x >= -CODE_STEP * MAX_VECTOR_FRAME_SKIP: the shift covers it.
+assert T.RECYCLE_BELOW_CODE - T.CODE_STEP >= 0
+_FRAMES_AFTER_RECYCLING_SHIFT = _int0(T.CODE_STEP * T.MAX_VECTOR_FRAME_SKIP)
+_FRAMES_AFTER_RECYCLING = (T.RECYCLE_BELOW_CODE - 1 - np.arange(-T.CODE_STEP * T.MAX_VECTOR_FRAME_SKIP,
+                                                                T.X_CODES)) // T.CODE_STEP
+# a recycled pipe's code after it moved 0, 1, ... frames (see FlappyEngine._recycle)
+_RECYCLED_CODE = T.RECYCLE_CODE - T.CODE_STEP * np.arange(T.MAX_VECTOR_FRAME_SKIP + 1)
+
+# The feature tables, laid end to end (see _feature_tables): their sizes and where each starts.
+_TABLE_SIZES = {"y": T.ROW, "vel": T.N_CODES, "dist": T.X_CODES,
+                "top": C.PIPE_GAP_TOP_MAX + 1, "bottom": C.PIPE_GAP_TOP_MAX + 1}
+_TABLE_START = {name: sum(list(_TABLE_SIZES.values())[:k]) for k, name in enumerate(_TABLE_SIZES)}
+# the table of each feature (in _FEATURE_SOURCE's order)
+_FEATURE_OFFSETS = np.array([_TABLE_START[name] for name in
+                             ("y", "vel", "dist", "top", "bottom", "dist", "top", "bottom")])
 
 
 @dataclass(frozen=True)
 class _FeatureTables:
-    y: np.ndarray  # stored bird y -> feature 0
-    vel: np.ndarray  # state code -> feature 1
-    dist: np.ndarray  # pipe code -> features 2 and 5
-    top: np.ndarray  # gap top -> features 3 and 6
-    bottom: np.ndarray  # gap top -> features 4 and 7
-    gap: np.ndarray  # gap top -> features (3, 4) and (6, 7), shape (n, 2)
-    start: np.ndarray  # features 0, 1, 2 and 5 of a new episode (the others are 0)
+    values: np.ndarray  # float32: the tables of _TABLE_SIZES end to end (see _TABLE_START)
 
 
 @lru_cache(maxsize=2)
@@ -376,12 +440,6 @@ def _feature_tables(normalize: bool) -> _FeatureTables:
     raw[: tops.size, 3] = raw[: tops.size, 6] = tops
     raw[: tops.size, 4] = raw[: tops.size, 7] = tops + C.PIPE_GAP
     table = (normalize_features(raw) if normalize else raw).astype(np.float32)
-    dist = table[: T.X_CODES, 2].copy()
-    start = np.zeros(N_FEATURES, dtype=np.float32)
-    start[0] = table[T.START_Y, 0]
-    start[1] = table[_START_CODE, 1]
-    start[2], start[5] = dist[T.INITIAL_CODES[0]], dist[T.INITIAL_CODES[1]]
-    return _FeatureTables(y=table[: T.ROW, 0].copy(), vel=table[: T.N_CODES, 1].copy(),
-                          dist=dist, top=table[: tops.size, 3].copy(),
-                          bottom=table[: tops.size, 4].copy(),
-                          gap=np.ascontiguousarray(table[: tops.size, 3:5]), start=start)
+    columns = {"y": 0, "vel": 1, "dist": 2, "top": 3, "bottom": 4}
+    values = np.concatenate([table[: _TABLE_SIZES[name], col] for name, col in columns.items()])
+    return _FeatureTables(values=values)

@@ -36,6 +36,7 @@ from es_bench.errors import bad_value
 
 _NO_ROWS = np.zeros(0, dtype=np.int64)
 _NO_ROWS.flags.writeable = False
+_ONE = np.array(1, dtype=np.int64)  # a 0-d array operand is cheaper than a Python int (see engine._int0)
 
 
 class SameStepArrays(NamedTuple):
@@ -236,8 +237,8 @@ class FlappyBirdVectorEnv(VectorEnv):
             raise RuntimeError(f"step_arrays() needs autoreset_mode=SameStep, not {self.autoreset_mode}")
         actions = self._check_step(actions)
         e = self.engine
-        self._steps += 1
-        reward, terminated, _ = e.step(actions == 1)
+        self._steps += _ONE
+        reward, terminated, _ = e.step(actions == _ONE)
         if self.max_episode_steps is None:
             truncated = np.zeros(self.num_envs, dtype=bool)
             done = terminated
@@ -245,17 +246,16 @@ class FlappyBirdVectorEnv(VectorEnv):
             truncated = self._steps >= self.max_episode_steps  # as TimeLimit: both flags may be set
             done = terminated | truncated
         obs = e.observation(self.normalize_obs)
-        if not done.any():
+        ended = done.nonzero()[0]
+        if not len(ended):
             return SameStepArrays(obs, reward, terminated, truncated, done,
                                   {"score": e.score.copy(), "frames": e.frames.copy()},
                                   _NO_ROWS, obs[:0], {"score": _NO_ROWS, "frames": _NO_ROWS})
-        ended = np.flatnonzero(done)
-        final_obs = obs[ended]
+        final_obs = obs.take(ended, axis=0)  # obs[ended], in a cheaper call
         final_info = {"score": e.score[ended], "frames": e.frames[ended]}
         e.reset(ended)  # every sub-env has its generator after the first reset()
         self._steps[ended] = 0  # (_needs_reset stays False in this mode)
-        e.observe_new_episodes(obs, ended, self.normalize_obs)
-        return SameStepArrays(obs, reward, terminated, truncated, done,
+        return SameStepArrays(e.observation(self.normalize_obs), reward, terminated, truncated, done,
                               {"score": e.score.copy(), "frames": e.frames.copy()},
                               ended, final_obs, final_info)
 
