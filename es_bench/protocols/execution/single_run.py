@@ -381,11 +381,21 @@ def _learn(model: Any, max_steps: int | None, callback: Any, resumed: bool = Fal
     except BudgetExhausted:
         pass
     except BaseException:
-        close = getattr(model, "close", None)
-        if callable(close):
-            close()
+        close_model(model)
         raise
     return callback.stop_reason or "timesteps"
+
+
+def close_model(model: Any) -> None:
+    """Stop an ES model's worker processes (a no-op for models without ``close``).
+
+    A run closes every ES model it made as soon as it is done with it: a worker process left to
+    the garbage collector would hold the CPU, memory and the run directory's lock (which it
+    inherited when it was forked) after the run ended.
+    """
+    close = getattr(model, "close", None)
+    if callable(close):
+        close()
 
 
 def _pretrain(
@@ -478,6 +488,7 @@ def _start_training(
         model, prefill = _transfer(spec, pre, es)
         # ES phase + transfer + prefill
         phase = Phase("train", int(es.num_timesteps) + prefill, recorder.clock.seconds())
+        close_model(es)  # its network now lives in the fine-tuned model
         recorder.evaluate(model, "train", phase.offset, _obs_transform_of(model))
         return model, phase
     model = build_model(
@@ -681,7 +692,7 @@ def _attempt(
 ) -> RunOutcome:
     """Train, evaluate and record one claimed attempt; a failure is recorded, not raised."""
     resumed_from = None if resume is None else resume.run_steps
-    evaluator = None
+    evaluator = model = None
     try:
         spec = with_tensorboard_log(spec, run_dir)
         _warm_imports(spec)  # imports are not training time
@@ -750,5 +761,6 @@ def _attempt(
             resumed_from=resumed_from,
         )
     finally:
+        close_model(model)
         if evaluator is not None:
             evaluator.close()

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import gc
+import os
 import sqlite3
+from pathlib import Path
 
+import pytest
 from support.protocol_helpers import write
 
 from es_bench.cli import main
@@ -41,6 +45,13 @@ def _mark_contended(out, label_prefix: str, ratio: float = 0.5) -> list[str]:
     return ids
 
 
+def _first_run(proto, out) -> None:
+    """Run the protocol, then record that every run got a whole core, so that the machine's
+    load while the tests ran does not decide which runs count as contended."""
+    run_protocol(proto, out=out, progress=False)
+    _mark_contended(out, "", ratio=1.0)
+
+
 def _state(out):
     with Store(out, readonly=True) as store:
         runs = {r.run_id: r for r in store.runs()}
@@ -52,7 +63,7 @@ def _state(out):
 def test_rerun_contended_runs_again_only_the_flagged_runs(tmp_path):
     proto = write(tmp_path, PROTOCOL)
     out = tmp_path / "out"
-    run_protocol(proto, out=out, progress=False)
+    _first_run(proto, out)
     flagged = _mark_contended(out, "es seed=0")
     assert len(flagged) == 1
     runs0, finals0, curves0 = _state(out)
@@ -77,7 +88,7 @@ def test_rerun_contended_runs_again_only_the_flagged_runs(tmp_path):
 def test_rerun_contended_respects_only(tmp_path):
     proto = write(tmp_path, PROTOCOL)
     out = tmp_path / "out"
-    run_protocol(proto, out=out, progress=False)
+    _first_run(proto, out)
     es_ids = _mark_contended(out, "es")
     dqn_ids = _mark_contended(out, "dqn")
     result = run_protocol(proto, out=out, progress=False, rerun="contended", only=["es"])
@@ -89,7 +100,7 @@ def test_rerun_contended_respects_only(tmp_path):
 def test_rerun_with_nothing_contended_runs_nothing(tmp_path, capsys):
     proto = write(tmp_path, PROTOCOL)
     out = tmp_path / "out"
-    run_protocol(proto, out=out, progress=False)
+    _first_run(proto, out)
     code = main(["run", str(proto), "--out", str(out), "--rerun", "contended", "--no-report"])
     assert code == 0
     assert "0 contended run(s)" in capsys.readouterr().err
@@ -100,3 +111,27 @@ def test_rerun_bad_choice_is_one_line(tmp_path, capsys):
     assert main(["run", str(proto), "--rerun", "everything"]) == 2
     err = capsys.readouterr().err
     assert "--rerun" in err and "contended" in err and "Traceback" not in err
+
+
+def _children() -> set[int]:
+    me = os.getpid()
+    tasks = Path(f"/proc/{me}/task").iterdir()
+    return {int(x) for task in tasks for x in (task / "children").read_text().split()}
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc")
+def test_no_es_worker_process_outlives_its_run(tmp_path):
+    # ES with worker processes, run in this process (jobs 1): with the garbage collector off,
+    # a worker that only a finalizer would stop would still be alive, holding the run
+    # directory's lock, and the next `es-bench run` on the directory would be refused
+    with_workers = "learning_rate: 0.05, backend: processes, n_workers: 2}"
+    proto = write(tmp_path, PROTOCOL.replace("learning_rate: 0.05}", with_workers))
+    out = tmp_path / "out"
+    before = _children()
+    gc.disable()
+    try:
+        run_protocol(proto, out=out, progress=False, only=["es"])
+        assert _children() - before == set()
+        run_protocol(proto, out=out, progress=False)  # the lock is free
+    finally:
+        gc.enable()
