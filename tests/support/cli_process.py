@@ -65,3 +65,9 @@ def finish(proc: subprocess.Popen, timeout: float = 300.0) -> tuple[int, str, st
         out, err = proc.communicate()
         pytest.fail(f"es-bench run did not end within {timeout} s:\n{err[-3000:]}")
     return proc.returncode, out, err
+
+
+def child_pids(pid: int) -> list[int]:
+    """The direct child processes of ``pid``, from every thread's ``/proc/PID/task/*/children``."""
+    tasks = Path(f"/proc/{pid}/task").iterdir()
+    return [int(x) for task in tasks for x in (task / "children").read_text().split()]

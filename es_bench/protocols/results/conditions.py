@@ -27,7 +27,7 @@ from typing import Any
 
 from es_bench.protocols.results.formatting import format_fraction, format_number
 from es_bench.protocols.results.loading import Group, Results, RunData, dig
-from es_bench.protocols.store import CONTENDED_RATIO
+from es_bench.protocols.store import CONTENDED_RATIO, SessionRecord
 
 __all__ = [
     "CONTENDED_RATIO",
@@ -81,9 +81,10 @@ def contended_runs(groups: Iterable[Group]) -> list[RunConditions]:
     return [c for g in groups for c in map(run_conditions, g.runs) if c.contended]
 
 
-def dirty_sessions(results: Results) -> bool:
-    """Whether any ``es-bench run`` on the directory ran from a dirty git working tree."""
-    return any(bool(dig(s.provenance, "git", "dirty")) for s in results.sessions)
+def dirty_sessions(results: Results, sessions: Iterable[SessionRecord] | None = None) -> bool:
+    """Whether any ``es-bench run`` on the directory (or of ``sessions``) ran from a dirty tree."""
+    chosen = results.sessions if sessions is None else sessions
+    return any(bool(dig(s.provenance, "git", "dirty")) for s in chosen)
 
 
 def threshold_definition(protocol: Mapping[str, Any]) -> str:

@@ -29,7 +29,6 @@ from es_bench.protocols.results.formatting import format_fraction, format_number
 from es_bench.protocols.results.loading import (
     Results,
     budget_text,
-    dig,
     distinct_provenance,
     load_results,
 )
@@ -108,7 +107,7 @@ def _conditions_cell(result: Results, s: GroupSummary) -> str:
     n_runs = len(s.group.runs) + len(s.group.unfinished)
     if s.group.unfinished:
         marks.append(f"⚠ incomplete [{len(s.group.runs)}/{n_runs} runs finished]")
-    if any(bool(dig(x.provenance, "git", "dirty")) for x in result.group_sessions(s.group)):
+    if conditions.dirty_sessions(result, result.group_sessions(s.group)):
         marks.append("⚠ dirty tree")
     contended = conditions.contended_runs([s.group])
     if contended:

@@ -8,6 +8,7 @@ import sqlite3
 from pathlib import Path
 
 import pytest
+from support.cli_process import child_pids
 from support.protocol_helpers import write
 
 from es_bench.cli import main
@@ -113,12 +114,6 @@ def test_rerun_bad_choice_is_one_line(tmp_path, capsys):
     assert "--rerun" in err and "contended" in err and "Traceback" not in err
 
 
-def _children() -> set[int]:
-    me = os.getpid()
-    tasks = Path(f"/proc/{me}/task").iterdir()
-    return {int(x) for task in tasks for x in (task / "children").read_text().split()}
-
-
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc")
 def test_no_es_worker_process_outlives_its_run(tmp_path):
     # ES with worker processes, run in this process (jobs 1): with the garbage collector off,
@@ -127,11 +122,11 @@ def test_no_es_worker_process_outlives_its_run(tmp_path):
     with_workers = "learning_rate: 0.05, backend: processes, n_workers: 2}"
     proto = write(tmp_path, PROTOCOL.replace("learning_rate: 0.05}", with_workers))
     out = tmp_path / "out"
-    before = _children()
+    before = set(child_pids(os.getpid()))
     gc.disable()
     try:
         run_protocol(proto, out=out, progress=False, only=["es"])
-        assert _children() - before == set()
+        assert set(child_pids(os.getpid())) - before == set()
         run_protocol(proto, out=out, progress=False)  # the lock is free
     finally:
         gc.enable()

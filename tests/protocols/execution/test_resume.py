@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from support.cli_process import child_pids
 from support.protocol_helpers import write
 
 from es_bench.cli import main
@@ -49,13 +50,6 @@ def _progress(db: Path) -> tuple[int, int]:
     return finished, partial
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        out += [int(x) for x in (task / "children").read_text().split()]
-    return out
-
-
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_kill_9_then_resume(tmp_path, jobs):
     path = write(tmp_path, PROTOCOL)
@@ -87,7 +81,7 @@ def test_kill_9_then_resume(tmp_path, jobs):
             time.sleep(0.05)
         else:
             pytest.fail("the run never got half-way")
-        workers = _children(proc.pid) if jobs > 1 else []
+        workers = child_pids(proc.pid) if jobs > 1 else []
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
