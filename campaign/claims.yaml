@@ -13,7 +13,10 @@ rule: |
   seed-median return moved by less than 5% of optimal over the last half of the evaluations,
   above the trivial return); otherwise it is **not testable at this budget**, with the measured
   cost of a budget that would test it where the row names one, or **not yet run** where its
-  runs are still pending in the store. A testable claim is **confirmed** when the 95% interval
+  runs are still pending in the store. A threshold at or below the trivial return (what
+  standing still or never acting earns, marked `⚠ ≤ trivial` in the tables) tests nothing:
+  such a claim is **not testable at this threshold** and is given a higher fraction (Hopper:
+  50%, return 1250). A testable claim is **confirmed** when the 95% interval
   of its effect lies on the claim's side of "no difference" (P(sooner) or P(higher) with a
   Newcombe interval above 0.5; for seed sensitivity, a Brown–Forsythe test at the 5% level and
   the larger interquartile range on the claimed side), **refuted** when it lies on the other
@@ -125,6 +128,7 @@ claims:
   - id: hopper-ppo-unstable
     paper: PPO is inconsistent across seeds on Hopper, ES more stable
     test: seed_sensitive
+    fraction: 0.5                  # Hopper's 25% (625) is below the 998.8 of standing still
     run_dir: campaign/stores/mujoco-hopper
     a: ppo_zoo
     b: es
@@ -146,6 +150,7 @@ claims:
   - id: hopper-pretraining-no-help-ppo
     paper: ES pretraining does not improve PPO's training speed (Hopper)
     test: sooner
+    fraction: 0.5                  # Hopper's 25% (625) is below the 998.8 of standing still
     run_dir: campaign/stores/mujoco-hopper
     a: es_ppo
     b: ppo_zoo_es_net

@@ -10,6 +10,9 @@ each claim one verdict:
 * **not testable at this budget**: a side reached the threshold in at most half of its seeds
   (and, for final-return tests, its curve did not flatten above the trivial return), with the
   measured cost of a budget that would test it when the claim names one;
+* **not testable at this threshold**: the claim's threshold (``fraction`` of optimal) is at or
+  below the trivial return stored with it (what standing still earns, for example), so reaching
+  it says nothing about learning; the claim needs a higher ``fraction``;
 * **confirmed** / **refuted**: the 95% interval of the effect excludes "no difference" in the
   claim's / the opposite direction;
 * **inconclusive**: testable, but the interval includes "no difference".
@@ -59,7 +62,7 @@ from es_bench.errors import ConfigError
 from es_bench.protocols.results import stats
 from es_bench.protocols.results.conditions import contended_runs, dirty_sessions
 from es_bench.protocols.results.formatting import format_fraction, format_number, markdown_table
-from es_bench.protocols.results.loading import Group, Results, budget_text, load_results
+from es_bench.protocols.results.loading import Group, Results, budget_text, distinct_provenance, load_results
 from es_bench.protocols.results.summary import (
     GroupSummary,
     compare_pretrained,
@@ -73,6 +76,8 @@ FLAT_SHARE = 0.05
 optimal return over the last half of its evaluations (and ended above the trivial return)."""
 LEVEL = 0.05
 """Significance level of the Brown–Forsythe test (the intervals are 95%)."""
+TRIVIAL_THRESHOLD = "not testable at this threshold"
+"""The verdict of a claim whose threshold is at or below the trivial return."""
 
 
 class _Spec(BaseModel):
@@ -192,6 +197,25 @@ def _optimal(results: Results) -> float | None:
     return None
 
 
+def _trivial_reason(claim: Claim, groups: Sequence[Group]) -> str | None:
+    """Why the claim's threshold tests nothing, when it is at or below the trivial return.
+
+    A threshold that the trivial policy already earns (Hopper's 25%: balancing in place) is
+    reached by runs that have learned nothing, so counting crossings of it would grade noise.
+    """
+    f = claim.fraction
+    for g in groups:
+        for r in g.runs:
+            t = r.thresholds.get(f)
+            if t is not None and t.trivial_return is not None and t.threshold <= t.trivial_return:
+                return (
+                    f"{format_fraction(f)} of optimal is a return of {_n(t.threshold)}, at or below the "
+                    f"trivial return {_n(t.trivial_return)} ({g.label}): reaching it needs no learning; "
+                    "the claim needs a higher fraction"
+                )
+    return None
+
+
 def _trivial(group: Group, fraction: float) -> float | None:
     for r in group.runs:
         t = r.thresholds.get(fraction)
@@ -248,11 +272,13 @@ def _seeds(groups: Sequence[Group]) -> str:
 
 
 def _evidence(results: Results, groups: Sequence[Group], budget: str) -> str:
-    commits = sorted({p.get("commit", "?") for p in results.provenance})
+    """Where the groups' numbers come from: the commits and conditions of the sessions that ran them."""
+    sessions = results.group_sessions(*groups)
+    commits = sorted({p.get("commit", "?") for p in distinct_provenance(sessions)})
     contended = contended_runs(groups)
     n_runs = sum(len(g.runs) for g in groups)
     conditions = []
-    if dirty_sessions(results):
+    if dirty_sessions(results, sessions):
         conditions.append("⚠ dirty tree")
     if contended:
         conditions.append(f"⚠ contended [{len(contended)}/{n_runs} runs]: seconds overstate")
@@ -354,6 +380,9 @@ def _sooner(claim: Claim, ra: Results, rb: Results) -> Verdict:
         f"P({ga.label} sooner) in env steps {_p(pair.faster_steps[f])}, in seconds {_p(pair.faster[f])}"
     )
     evidence = _pair_evidence(ra, [ga], rb, [gb])
+    trivial = _trivial_reason(claim, [ga, gb])
+    if trivial:
+        return Verdict(claim, TRIVIAL_THRESHOLD, f"{measured}; {trivial}", evidence)
     if not (_reached_half(sa, f) and _reached_half(sb, f)):
         short = [g.label for g, s in ((ga, sa), (gb, sb)) if not _reached_half(s, f)]
         return Verdict(
@@ -424,6 +453,9 @@ def _hyper_sensitive(claim: Claim, ra: Results, rb: Results) -> Verdict:
         f"{claim.a} {_n(min(ma))}-{_n(max(ma))}, {claim.b} {_n(min(mb))}-{_n(max(mb))}"
     )
     evidence = _pair_evidence(ra, ga, rb, gb)
+    trivial = _trivial_reason(claim, [*ga, *gb])
+    if trivial:
+        return Verdict(claim, TRIVIAL_THRESHOLD, f"{measured}; {trivial}", evidence)
     return Verdict(claim, f"**{_graded(_direction(p), claim.expect)}**", measured, evidence)
 
 
@@ -456,6 +488,9 @@ def _seed_sensitive(claim: Claim, ra: Results, rb: Results) -> Verdict:
         f"{len(fa)} seeds), {gb.label} {_n(iqr_b)} (range {_n(min(fb))}-{_n(max(fb))}, {len(fb)} seeds); "
         f"Brown–Forsythe p = {p_value:.3g}"
     )
+    trivial = _trivial_reason(claim, [ga, gb])
+    if trivial:
+        return Verdict(claim, TRIVIAL_THRESHOLD, f"{measured}; {trivial}", evidence)
     if not (_reached_half(sa, f) and _reached_half(sb, f)):
         return Verdict(
             claim,

@@ -2,7 +2,9 @@
 
 :func:`write_leaderboards` reads each run directory's store and writes, for every env, a
 markdown table ``OUT/<env>.md`` (one row per algorithm configuration and run directory, ranked
-by median env steps to 25%, then median training seconds, censored runs counted) with the
+by median env steps to 25% of optimal, then median training seconds, censored runs counted;
+where 25% is at or below the trivial return, as on Hopper, by the lowest measured threshold above
+it: :func:`page_fraction`) with the
 training and CPU seconds at the crossing beside the steps, the threshold (its value, its
 definition, ``⚠ ≤ trivial`` where a trivial policy reaches it), the crossings' resolution (when
 the store recorded it), the conditions (``⚠ dirty tree``, ``⚠ contended``; see
@@ -42,10 +44,11 @@ from es_bench.protocols.results.summary import (
 )
 from es_bench.protocols.store import write_atomic
 
-__all__ = ["LEADERBOARD_FRACTION", "SOURCES_FILENAME", "env_slug", "write_leaderboards"]
+__all__ = ["LEADERBOARD_FRACTION", "SOURCES_FILENAME", "env_slug", "page_fraction", "write_leaderboards"]
 
 LEADERBOARD_FRACTION = 0.25
-"""The threshold the leaderboards rank by: 25% of optimal (by each protocol's definition)."""
+"""The threshold the leaderboards rank by: 25% of optimal (by each protocol's definition), unless
+a trivial policy already reaches it (:func:`page_fraction`)."""
 
 SOURCES_FILENAME = "sources.txt"
 """File in the output folder listing the run directories the leaderboards were made from."""
@@ -64,9 +67,39 @@ def env_slug(env_id: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "-", env_id).strip("-") or "env"
 
 
-def _rank_key(result: Results, s: GroupSummary) -> tuple[float, float, float, str, str, str]:
-    """Fewest median env steps to 25% first (not reached last), then seconds, final IQM, names."""
-    t = s.thresholds.get(LEADERBOARD_FRACTION)
+def _trivially_reached(result: Results, fraction: float) -> bool:
+    """Whether the store's threshold ``fraction`` is at or below its trivial-policy return."""
+    value = result.threshold_values.get(fraction)
+    trivial = conditions.trivial_return((run for g in result.groups for run in g.runs), fraction)
+    return value is not None and trivial is not None and value <= trivial
+
+
+def page_fraction(results: Sequence[Results]) -> float:
+    """The threshold an env's page ranks by.
+
+    :data:`LEADERBOARD_FRACTION` (25% of optimal), unless a trivial policy reaches it in some
+    store (Hopper: standing still earns more than 25%): then the lowest fraction above it that
+    every store measured and no trivial policy reaches (Hopper's protocols: 50%). When there is
+    none, 25% again, and the threshold cell says ``⚠ ≤ trivial``.
+
+    Args:
+        results: The stores of one env's page.
+
+    Returns:
+        The fraction of optimal the page ranks by and reports times to.
+    """
+    if not any(_trivially_reached(r, LEADERBOARD_FRACTION) for r in results):
+        return LEADERBOARD_FRACTION
+    common = set.intersection(*(set(r.threshold_values) for r in results))
+    for fraction in sorted(f for f in common if f > LEADERBOARD_FRACTION):
+        if not any(_trivially_reached(r, fraction) for r in results):
+            return fraction
+    return LEADERBOARD_FRACTION
+
+
+def _rank_key(result: Results, s: GroupSummary, fraction: float) -> tuple[float, float, float, str, str, str]:
+    """Fewest median env steps to ``fraction`` first (not reached last), then seconds, final IQM, names."""
+    t = s.thresholds.get(fraction)
     steps = t.steps.median if t is not None and t.steps.n_total else math.inf
     seconds = t.seconds.median if t is not None and t.seconds.n_total else math.inf
     final = s.final_return.value
@@ -80,21 +113,21 @@ def _rank_key(result: Results, s: GroupSummary) -> tuple[float, float, float, st
     )
 
 
-def _time_cells(s: GroupSummary) -> list[str]:
-    """Median env steps, training seconds and CPU seconds to the leaderboard threshold."""
-    t = s.thresholds.get(LEADERBOARD_FRACTION)
+def _time_cells(s: GroupSummary, fraction: float) -> list[str]:
+    """Median env steps, training seconds and CPU seconds to the page's threshold."""
+    t = s.thresholds.get(fraction)
     if t is None:
         return ["not measured"] * 3
     return [t.steps.format(), t.seconds.format(), t.cpu_seconds.format()]
 
 
-def _threshold_cell(result: Results, s: GroupSummary) -> str:
+def _threshold_cell(result: Results, s: GroupSummary, fraction: float) -> str:
     """The threshold return, its definition, and ``⚠ ≤ trivial X`` where a trivial policy reaches it."""
-    value = result.threshold_values.get(LEADERBOARD_FRACTION)
+    value = result.threshold_values.get(fraction)
     if value is None:
         return "not measured"
     definition = conditions.threshold_definition(result.protocol).replace("_", "-")
-    mark = conditions.trivial_text(value, conditions.trivial_return(s.group.runs, LEADERBOARD_FRACTION))
+    mark = conditions.trivial_text(value, conditions.trivial_return(s.group.runs, fraction))
     return " ".join(part for part in (f"≥ {format_number(value)} ({definition})", mark) if part)
 
 
@@ -121,9 +154,14 @@ def _reproduce_cell(result: Results, s: GroupSummary, run_dir: str) -> str:
 
 
 def _rows(
-    results: Sequence[Results], run_dirs: Sequence[str], with_resolution: bool, *, complete: bool = True
+    results: Sequence[Results],
+    run_dirs: Sequence[str],
+    with_resolution: bool,
+    fraction: float,
+    *,
+    complete: bool = True,
 ) -> list[list[str]]:
-    """The ranked table rows of one env.
+    """The ranked table rows of one env, ranked by env steps to ``fraction`` of optimal.
 
     ``run_dirs`` names each result's run directory as ``sources.txt`` does. ``complete``: the
     configurations whose every run finished (ranked), else those with runs still to run (in
@@ -132,12 +170,12 @@ def _rows(
     ranked = []
     source = {id(r): d for r, d in zip(results, run_dirs, strict=True)}
     for result in results:
-        fractions = sorted({*result.fractions, LEADERBOARD_FRACTION})
+        fractions = sorted({*result.fractions, fraction})
         fractions = [f for f in fractions if f in result.threshold_values]
         for g in result.groups:
             if g.runs and (not g.unfinished) == complete:
                 ranked.append((result, summarize(g, fractions)))
-    ranked.sort(key=lambda item: _rank_key(*item))
+    ranked.sort(key=lambda item: _rank_key(*item, fraction))
     rows = []
     for rank, (result, s) in enumerate(ranked, start=1):
         provs = distinct_provenance(result.group_sessions(s.group)) or [
@@ -145,7 +183,7 @@ def _rows(
         ]
         resolution = []
         if with_resolution:
-            resolution = [conditions.resolution_text(s.group.runs, LEADERBOARD_FRACTION)]
+            resolution = [conditions.resolution_text(s.group.runs, fraction)]
         rows.append(
             [
                 str(rank) if complete else "–",
@@ -154,8 +192,8 @@ def _rows(
                 budget_text(result.protocol, s.group.entry, s.group.grid_point),
                 str(len(s.group.runs)),
                 s.final_return.format(),
-                *_time_cells(s),
-                _threshold_cell(result, s),
+                *_time_cells(s, fraction),
+                _threshold_cell(result, s, fraction),
                 *resolution,
                 _conditions_cell(result, s),
                 "; ".join(sorted({p["hardware"] for p in provs})),
@@ -188,8 +226,9 @@ def _env_page(env_id: str, results: Sequence[Results], run_dirs: Sequence[str], 
     """
     slug = env_slug(env_id)
     plot_dir = out_dir / slug
-    pct = format_fraction(LEADERBOARD_FRACTION)
-    with_resolution = conditions.has_resolution(results, LEADERBOARD_FRACTION)
+    fraction = page_fraction(results)
+    pct = format_fraction(fraction)
+    with_resolution = conditions.has_resolution(results, fraction)
     header = [
         "rank",
         "algorithm",
@@ -210,12 +249,18 @@ def _env_page(env_id: str, results: Sequence[Results], run_dirs: Sequence[str], 
     ]
     definitions = sorted({conditions.threshold_definition(r.protocol) for r in results})
     formulas = "; ".join(
-        f"`{d.replace('_', '-')}`: {conditions.definition_formula(d, LEADERBOARD_FRACTION)}"
+        f"`{d.replace('_', '-')}`: {conditions.definition_formula(d, fraction)}"
         + (", the paper's definition" if d == "paper" else "")
         for d in definitions
     )
+    why = ""
+    if fraction != LEADERBOARD_FRACTION:
+        why = (
+            f" ({format_fraction(LEADERBOARD_FRACTION)} of optimal is at or below what a trivial policy "
+            f"earns here, so the page ranks by the lowest measured threshold above it)"
+        )
     notes = [
-        f"Ranked by median env steps to {pct} of optimal (then by median training seconds); the "
+        f"Ranked by median env steps to {pct} of optimal{why} (then by median training seconds); the "
         f"threshold column gives the return each row had to reach and its definition ({formulas}), "
         "marked `⚠ ≤ trivial X` where a trivial policy (never flap, stand still, zero action) "
         "already earns X. Runs that never reached it count as never, so a median is finite only "
@@ -249,8 +294,8 @@ def _env_page(env_id: str, results: Sequence[Results], run_dirs: Sequence[str], 
     ]
     for note in notes:
         lines += [note, ""]
-    lines += [markdown_table(header, _rows(results, run_dirs, with_resolution))]
-    in_progress = _rows(results, run_dirs, with_resolution, complete=False)
+    lines += [markdown_table(header, _rows(results, run_dirs, with_resolution, fraction))]
+    in_progress = _rows(results, run_dirs, with_resolution, fraction, complete=False)
     if in_progress:
         lines += [
             "## Configurations with runs still to run (not ranked)",

@@ -7,6 +7,8 @@ final returns 10-40 (es[sigma=0.01]), 0-30 (es[sigma=0.1]), 5-8 (dqn).
 
 from __future__ import annotations
 
+import json
+import sqlite3
 import textwrap
 from pathlib import Path
 
@@ -94,6 +96,49 @@ def test_seed_sensitive_uses_brown_forsythe(base: Path) -> None:
     p_value = sps.levene([10, 20, 30, 40], [5, 6, 7, 8], center="median").pvalue
     expected = "**confirmed**" if p_value < 0.05 else "**inconclusive**"
     assert _grade(base, test="seed_sensitive", a="es[sigma=0.01]", b="dqn") == expected
+
+
+def test_a_threshold_at_or_below_the_trivial_return_tests_nothing(tmp_path: Path) -> None:
+    # trivial return 7: the 25% threshold (return 5) needs no learning, the 50% one (10) does
+    synthetic_store.build(tmp_path / "store", trivial=7.0)
+    for test, a, b in (("sooner", "es[sigma=0.01]", "dqn"), ("seed_sensitive", "es[sigma=0.01]", "dqn"),
+                       ("hyper_sensitive", "es", "dqn")):
+        spec = _spec({"id": "c", "paper": "p", "test": test, "run_dir": "store", "a": a, "b": b})
+        (v,) = grade_claims(spec, tmp_path)
+        assert v.verdict == "not testable at this threshold", test
+        assert "25% of optimal is a return of 5, at or below the trivial return 7" in v.measured
+        assert "the claim needs a higher fraction" in v.measured
+    # at 50% the same claim is graded by the budget rule: dqn never reaches return 10
+    spec = _spec({"id": "c", "paper": "p", "test": "sooner", "run_dir": "store", "a": "es[sigma=0.01]",
+                  "b": "dqn", "fraction": 0.5})
+    (v,) = grade_claims(spec, tmp_path)
+    assert v.verdict == "not testable at this budget"
+    assert "dqn reached 50% in at most half of the seeds" in v.measured
+
+
+def test_the_evidence_names_only_the_sessions_that_ran_the_claims_runs(tmp_path: Path) -> None:
+    # a second session, from a dirty tree at another commit, ran es_dqn seeds 0-1 only
+    synthetic_store.build(tmp_path / "store")
+    provenance = json.loads(json.dumps(synthetic_store.PROVENANCE))
+    provenance["git"].update(dirty=True, commit="fedcba987654")
+    con = sqlite3.connect(tmp_path / "store" / "store.sqlite")
+    with con:
+        con.execute(
+            "INSERT INTO sessions(session_id, started_at, finished_at, command, provenance) "
+            "VALUES (2, 1, 2, ?, ?)",
+            ("es-bench run p.yaml --out store", json.dumps(provenance)),
+        )
+        con.execute("UPDATE runs SET session_id = 2 WHERE entry = 'es_dqn' AND seed < 2")
+    con.close()
+
+    def evidence(a: str) -> str:
+        claim = {"id": "c", "paper": "p", "test": "higher_final", "run_dir": "store", "a": a, "b": "dqn"}
+        spec = _spec(claim)
+        (v,) = grade_claims(spec, tmp_path)
+        return v.evidence
+
+    assert "commit `0123456789ab`; clean commit, uncontended" in evidence("es[sigma=0.01]")
+    assert "commit `0123456789ab`, `fedcba987654+dirty`; ⚠ dirty tree" in evidence("es_dqn")
 
 
 def test_plateau_needs_a_flat_curve(base: Path) -> None:

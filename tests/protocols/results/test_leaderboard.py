@@ -197,10 +197,23 @@ def test_contended_from_the_stored_ratio(tmp_path):
 
 
 def test_trivial_threshold_is_marked(tmp_path):
-    _, rows = _page(tmp_path, trivial=5.0)  # the 25% threshold is 5: at the trivial return
-    assert {r["25% threshold (definition)"] for r in rows} == {"≥ 5 (random-offset) ⚠ ≤ trivial 5"}
+    # trivial return 10: both thresholds (25% = 5, 50% = 10) are at or below it, the page stays at 25%
+    _, rows = _page(tmp_path, trivial=10.0)
+    assert {r["25% threshold (definition)"] for r in rows} == {"≥ 5 (random-offset) ⚠ ≤ trivial 10"}
     _, above = _page(tmp_path / "above", trivial=4.99)
     assert {r["25% threshold (definition)"] for r in above} == {"≥ 5 (random-offset)"}
+
+
+def test_a_page_whose_25_percent_is_trivial_ranks_by_the_next_threshold(tmp_path):
+    # trivial return 5 (Hopper's case: standing still earns more than 25%): ranked by 50% (return 10)
+    text, rows = _page(tmp_path, trivial=5.0)
+    assert "Ranked by median env steps to 50% of optimal (25% of optimal is at or below" in text
+    assert {r["50% threshold (definition)"] for r in rows} == {"≥ 10 (random-offset)"}
+    assert not any("25%" in title for title in rows[0])
+    ranked = [r["algorithm"] for r in rows if r["rank"] != "–"]
+    # es[sigma=0.01] reaches 10 at 100, 50, 40, 30 s (1,000 env steps a second) on all 4 seeds
+    assert ranked[0] == "es[sigma=0.01]"
+    assert rows[0]["time to 50% [env steps] median [n/N]"] == "45,000 [4/4]"
 
 
 def test_paper_definition_is_named(tmp_path):
