@@ -60,7 +60,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from es_bench.errors import ConfigError
 from es_bench.protocols.results import stats
-from es_bench.protocols.results.conditions import contended_runs, dirty_sessions
+from es_bench.protocols.results.conditions import contended_runs, dirty_sessions, trivial_return
 from es_bench.protocols.results.formatting import format_fraction, format_number, markdown_table
 from es_bench.protocols.results.loading import Group, Results, budget_text, distinct_provenance, load_results
 from es_bench.protocols.results.summary import (
@@ -205,22 +205,14 @@ def _trivial_reason(claim: Claim, groups: Sequence[Group]) -> str | None:
     """
     f = claim.fraction
     for g in groups:
-        for r in g.runs:
-            t = r.thresholds.get(f)
-            if t is not None and t.trivial_return is not None and t.threshold <= t.trivial_return:
-                return (
-                    f"{format_fraction(f)} of optimal is a return of {_n(t.threshold)}, at or below the "
-                    f"trivial return {_n(t.trivial_return)} ({g.label}): reaching it needs no learning; "
-                    "the claim needs a higher fraction"
-                )
-    return None
-
-
-def _trivial(group: Group, fraction: float) -> float | None:
-    for r in group.runs:
-        t = r.thresholds.get(fraction)
-        if t is not None and t.trivial_return is not None:
-            return t.trivial_return
+        trivial = trivial_return(g.runs, f)
+        threshold = next((r.thresholds[f].threshold for r in g.runs if f in r.thresholds), None)
+        if trivial is not None and threshold is not None and threshold <= trivial:
+            return (
+                f"{format_fraction(f)} of optimal is a return of {_n(threshold)}, at or below the "
+                f"trivial return {_n(trivial)} ({g.label}): reaching it needs no learning; "
+                "the claim needs a higher fraction"
+            )
     return None
 
 
@@ -416,7 +408,7 @@ def _higher_final(claim: Claim, ra: Results, rb: Results) -> Verdict:
     for results, g, s in ((ra, ga, sa), (rb, gb, sb)):
         definition = str((results.protocol.get("threshold") or {}).get("definition", "random_offset"))
         optimal = _optimal_from_thresholds(g, f, definition) or _optimal(results)
-        testable.append(_reached_half(s, f) or _flattened(g, optimal, _trivial(g, f)))
+        testable.append(_reached_half(s, f) or _flattened(g, optimal, trivial_return(g.runs, f)))
     if not all(testable):
         return Verdict(
             claim,
