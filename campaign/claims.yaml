@@ -157,3 +157,23 @@ claims:
     expect: no_effect
     needed_timesteps: 1_000_000
     note: es_ppo (500k ES steps, charged, then rl-zoo's Hopper PPO on the ES network) against the same PPO without the ES phase.
+  # Rows 19-20 were added after rows 3-4 were graded: at 25% the ES->DQN runs often cross
+  # inside their ES phase (their crossing is then es's own, step for step), so rows 3-4 partly
+  # time ES alone. The paper's words are "reaching higher rewards faster than DRL-only
+  # approaches": 50% of optimal is crossed after the transfer in most seeds.
+  - id: flappy-pretraining-higher-rewards-short
+    paper: ES pretraining makes DQN reach higher rewards sooner on Flappy Bird (ES time charged; 200k-step ES phase, exact transfer)
+    test: sooner
+    fraction: 0.5
+    run_dir: campaign/stores/paper-flappy
+    a: es_dqn[pretrain.timesteps=200000]
+    b: dqn_tuned
+    note: Added after rows 3-4 were graded (see claims.yaml), at 50% of optimal.
+  - id: flappy-pretraining-higher-rewards-plateau
+    paper: ES pretraining makes DQN reach higher rewards sooner on Flappy Bird (ES time charged; 1M-step ES phase, exact transfer)
+    test: sooner
+    fraction: 0.5
+    run_dir: campaign/stores/paper-flappy
+    a: es_dqn[pretrain.timesteps=1000000]
+    b: dqn_tuned
+    note: Added after rows 3-4 were graded (see claims.yaml), at 50% of optimal.

@@ -13,8 +13,12 @@ from __future__ import annotations
 import argparse
 import errno
 import os
+import signal
 import sqlite3
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
 
 import es_bench
 from es_bench.errors import EsBenchError
@@ -24,6 +28,33 @@ EXIT_RUNS_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERNAL = 3
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 128 + signal.SIGTERM
+
+
+class Terminated(BaseException):
+    """Raised in the main thread when the process gets SIGTERM (``kill PID``, ``timeout``)."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated
+
+
+@contextmanager
+def _sigterm_stops_cleanly() -> Iterator[None]:
+    """Turn SIGTERM into :class:`Terminated` while the command runs, then restore the handler.
+
+    Unwinding like a Ctrl-C lets a run stop its worker processes (their runs stay 'running' and
+    resume from their checkpoints) and say so, instead of dying with no word in the log.
+    """
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread (e.g. main() called from a thread): leave it be
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 DEBUG_VARIABLE = "ES_BENCH_DEBUG"
 _MESSAGE_LIMIT = 400
 #: OSErrors that come from the machine's state, not from es_bench: errno -> what to do.
@@ -207,14 +238,15 @@ def main(argv: list[str] | None = None) -> int:
 
     Returns:
         The exit code: 0 ok, 1 some runs failed, 2 bad input or machine state (one line on
-        stderr), 3 internal error, 130 interrupted.
+        stderr), 3 internal error, 130 interrupted (Ctrl-C), 143 stopped by SIGTERM.
     """
     try:
         args = _parser().parse_args(argv)
     except SystemExit as exc:  # --help, or a usage error (argparse printed it)
         return int(exc.code or 0)
     try:
-        return _dispatch(args)
+        with _sigterm_stops_cleanly():
+            return _dispatch(args)
     except EsBenchError as exc:
         close_progress()
         print(f"es-bench: error: {_one_line(str(exc))}", file=sys.stderr)
@@ -227,6 +259,10 @@ def main(argv: list[str] | None = None) -> int:
         close_progress()  # the bars first: the message goes below them, not over one
         print("es-bench: interrupted; rerun the same command to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Terminated:
+        close_progress()
+        print("es-bench: stopped by SIGTERM; rerun the same command to resume", file=sys.stderr)
+        return EXIT_TERMINATED
     except Exception as exc:  # never a traceback: the machine's state, or a bug to report
         if os.environ.get(DEBUG_VARIABLE, "") not in ("", "0"):
             raise

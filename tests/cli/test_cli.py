@@ -78,7 +78,7 @@ def test_exit_codes_are_distinct():
 
     cli_main = importlib.import_module("es_bench.cli.main")  # the module (the package exports main())
     codes = [cli_main.EXIT_OK, cli_main.EXIT_RUNS_FAILED, cli_main.EXIT_USAGE, cli_main.EXIT_INTERNAL]
-    assert codes == [0, 1, 2, 3] and cli_main.EXIT_INTERRUPTED == 130
+    assert codes == [0, 1, 2, 3] and cli_main.EXIT_INTERRUPTED == 130 and cli_main.EXIT_TERMINATED == 143
 
 
 def test_video_of_a_model_zip_needs_an_env(tmp_path, capsys):

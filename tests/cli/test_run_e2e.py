@@ -57,7 +57,7 @@ def test_rerun_skips_finished_runs(tiny_run, capsys):
     assert "time to 25% [s] median [n/N]" in printed and "ppo" in printed and "dqn" in printed
     with Store(out) as store:
         assert {r.run_id: (r.attempts, r.finished_at) for r in store.runs()} == before
-        assert len(store.sessions()) == 2
+        assert len(store.sessions()) == 1  # a rerun with nothing left records no session
 
 
 def test_terminal_report_and_leaderboard_show_the_same_numbers(tiny_run, tmp_path):

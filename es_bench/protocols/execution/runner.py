@@ -509,12 +509,17 @@ def run_protocol(
             todo = [
                 s for s in execution_order(specs) if s.run_id not in finished and s.entry in selected
             ]
+            n_selected = sum(s.entry in selected for s in specs) + searches.total
+            result = RunResult(run_dir, n_selected, n_selected - len(todo) - (searches.total - searches.done))
+            if result.skipped == n_selected:  # nothing left: record no session that ran nothing
+                if progress:
+                    done = f"all {n_selected} selected runs are finished; nothing to run"
+                    print(f"{_shown(run_dir)}: {done}", file=sys.stderr)
+                return result
             session = store.begin_session(
                 command or shlex.join(["es-bench", *sys.argv[1:]]),
                 provenance.collect(threads_per_run=p.executor.threads_per_run, jobs=n_jobs),
             )
-            n_selected = sum(s.entry in selected for s in specs) + searches.total
-            result = RunResult(run_dir, n_selected, n_selected - len(todo) - (searches.total - searches.done))
             runs = make_executor(
                 kind, n_jobs, p.executor.threads_per_run, address or p.executor.address, faults
             )

@@ -253,15 +253,15 @@ def _env_page(env_id: str, results: Sequence[Results], run_dirs: Sequence[str], 
         + (", the paper's definition" if d == "paper" else "")
         for d in definitions
     )
-    why = ""
+    then = "; the threshold column"
     if fraction != LEADERBOARD_FRACTION:
-        why = (
-            f" ({format_fraction(LEADERBOARD_FRACTION)} of optimal is at or below what a trivial policy "
-            f"earns here, so the page ranks by the lowest measured threshold above it)"
+        then = (
+            f". {format_fraction(LEADERBOARD_FRACTION)} of optimal is at or below what a trivial policy "
+            f"earns here, so the page ranks by the lowest measured threshold above it. The threshold column"
         )
     notes = [
-        f"Ranked by median env steps to {pct} of optimal{why} (then by median training seconds); the "
-        f"threshold column gives the return each row had to reach and its definition ({formulas}), "
+        f"Ranked by median env steps to {pct} of optimal (then by median training seconds){then} "
+        f"gives the return each row had to reach and its definition ({formulas}), "
         "marked `⚠ ≤ trivial X` where a trivial policy (never flap, stand still, zero action) "
         "already earns X. Runs that never reached it count as never, so a median is finite only "
         "when more than half of the seeds reached it (`n/N` = seeds that did). Beside the steps: "

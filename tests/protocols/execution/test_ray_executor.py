@@ -103,7 +103,7 @@ def test_ray_executor_stores_the_local_executor_results(ray_cluster, protocol, l
     assert main(["run", str(protocol), "--out", str(out), "--executor", "ray", "--quiet", "--no-report"]) == 0
     with Store(out) as store:
         assert [r.attempts for r in store.runs()] == [1, 1, 1, 1]
-        assert len(store.sessions()) == 2
+        assert len(store.sessions()) == 1  # a rerun with nothing left records no session
 
 
 def test_interrupted_ray_run_resumes_only_the_unfinished_runs(ray_cluster, protocol, local_run, tmp_path):

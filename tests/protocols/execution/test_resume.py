@@ -123,6 +123,45 @@ def test_kill_9_then_resume(tmp_path, jobs):
         assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
 
 
+def test_sigterm_stops_with_one_line_and_resumes(tmp_path):
+    """`kill PID` (SIGTERM) stops a run like Ctrl-C: one line, exit 143, its workers gone, resumable."""
+    path = write(tmp_path, PROTOCOL)
+    out = tmp_path / "run"
+    db = out / "store.sqlite"
+    cmd = [sys.executable, "-m", "es_bench.cli", "run", str(path), "--out", str(out), "--jobs", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 300
+    try:
+        while time.monotonic() < deadline:
+            _, partial = _progress(db)
+            if partial >= 2:  # a run part-way through its curve
+                break
+            assert proc.poll() is None, proc.stderr.read().decode()
+            time.sleep(0.05)
+        else:
+            pytest.fail("the run never got half-way")
+        workers = child_pids(proc.pid)
+        os.kill(proc.pid, signal.SIGTERM)
+        code = proc.wait(timeout=30)
+        err = proc.stderr.read().decode()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.stderr.close()
+    assert code == 143
+    assert "es-bench: stopped by SIGTERM; rerun the same command to resume" in err
+    assert "Traceback" not in err
+    time.sleep(0.5)
+    for pid in workers:
+        stat = Path(f"/proc/{pid}/stat")
+        assert not stat.exists() or stat.read_text().split(") ")[1][0] == "Z", f"worker {pid} left running"
+    with Store(out) as store:
+        assert "running" in {r.status for r in store.runs()}
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--no-report"]) == 0
+    with Store(out) as store:
+        assert {r.status for r in store.runs()} == {"finished"}
+
+
 def test_fresh_starts_over(tmp_path):
     path = write(tmp_path, PROTOCOL.replace("seeds: [0, 1, 2]", "seeds: [0]").replace("2000}", "500}"))
     out = tmp_path / "run"
@@ -161,6 +200,19 @@ def test_only_fills_a_store_in_stages(tmp_path, capsys):
         runs = store.runs()
     assert {r.status for r in runs} == {"finished"} and len(runs) == 3
     assert {r.entry: r.attempts for r in runs if r.entry == "dqn"} == {"dqn": 1}  # not redone
+
+
+def test_a_finished_selection_records_no_session(tmp_path, capsys):
+    """Running a selection whose runs are all finished runs nothing and records no session."""
+    path = write(tmp_path, PROTOCOL.replace("seeds: [0, 1, 2]", "seeds: [0]").replace("2000}", "500}"))
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--out", str(out), "--no-report"]) == 0
+    capsys.readouterr()
+    assert main(["run", str(path), "--out", str(out), "--no-report", "--only", "dqn"]) == 0
+    assert "all 1 selected runs are finished; nothing to run" in capsys.readouterr().err
+    with Store(out) as store:
+        assert len(store.sessions()) == 1
+        assert [r.attempts for r in store.runs()] == [1]
 
 
 def test_only_with_an_unknown_entry_is_one_line(tmp_path, capsys):

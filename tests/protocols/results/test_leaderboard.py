@@ -207,7 +207,10 @@ def test_trivial_threshold_is_marked(tmp_path):
 def test_a_page_whose_25_percent_is_trivial_ranks_by_the_next_threshold(tmp_path):
     # trivial return 5 (Hopper's case: standing still earns more than 25%): ranked by 50% (return 10)
     text, rows = _page(tmp_path, trivial=5.0)
-    assert "Ranked by median env steps to 50% of optimal (25% of optimal is at or below" in text
+    assert (
+        "Ranked by median env steps to 50% of optimal (then by median training seconds). "
+        "25% of optimal is at or below what a trivial policy earns here" in text
+    )
     assert {r["50% threshold (definition)"] for r in rows} == {"≥ 10 (random-offset)"}
     assert not any("25%" in title for title in rows[0])
     ranked = [r["algorithm"] for r in rows if r["rank"] != "–"]
