@@ -55,6 +55,8 @@ def _sigterm_stops_cleanly() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
 DEBUG_VARIABLE = "ES_BENCH_DEBUG"
 _MESSAGE_LIMIT = 400
 #: OSErrors that come from the machine's state, not from es_bench: errno -> what to do.

@@ -60,7 +60,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from es_bench.errors import ConfigError
 from es_bench.protocols.results import stats
-from es_bench.protocols.results.conditions import contended_runs, dirty_sessions, trivial_return
+from es_bench.protocols.results.conditions import (
+    contended_runs,
+    dirty_sessions,
+    trivial_crossing,
+    trivial_return,
+)
 from es_bench.protocols.results.formatting import format_fraction, format_number, markdown_table
 from es_bench.protocols.results.loading import Group, Results, budget_text, distinct_provenance, load_results
 from es_bench.protocols.results.summary import (
@@ -205,9 +210,9 @@ def _trivial_reason(claim: Claim, groups: Sequence[Group]) -> str | None:
     """
     f = claim.fraction
     for g in groups:
-        trivial = trivial_return(g.runs, f)
-        threshold = next((r.thresholds[f].threshold for r in g.runs if f in r.thresholds), None)
-        if trivial is not None and threshold is not None and threshold <= trivial:
+        crossing = trivial_crossing(g.runs, f)
+        if crossing is not None:
+            threshold, trivial = crossing
             return (
                 f"{format_fraction(f)} of optimal is a return of {_n(threshold)}, at or below the "
                 f"trivial return {_n(trivial)} ({g.label}): reaching it needs no learning; "

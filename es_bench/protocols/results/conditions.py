@@ -116,6 +116,20 @@ def trivial_return(runs: Iterable[RunData], fraction: float) -> float | None:
     return None
 
 
+def trivial_crossing(runs: Iterable[RunData], fraction: float) -> tuple[float, float] | None:
+    """``(threshold, trivial return)`` when a threshold tests nothing, else None.
+
+    That is when the runs' threshold ``fraction`` is at or below the trivial-policy return
+    recorded with it: reaching it needs no learning.
+    """
+    runs = list(runs)
+    trivial = trivial_return(runs, fraction)
+    threshold = next((r.thresholds[fraction].threshold for r in runs if fraction in r.thresholds), None)
+    if trivial is None or threshold is None or not threshold <= trivial:
+        return None
+    return threshold, trivial
+
+
 def trivial_text(threshold: float, trivial: float | None) -> str:
     """``"⚠ ≤ trivial 1,000"`` when ``threshold`` is at or below ``trivial``, else ``""``."""
     if trivial is None or not threshold <= trivial:

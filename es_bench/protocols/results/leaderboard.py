@@ -69,9 +69,7 @@ def env_slug(env_id: str) -> str:
 
 def _trivially_reached(result: Results, fraction: float) -> bool:
     """Whether the store's threshold ``fraction`` is at or below its trivial-policy return."""
-    value = result.threshold_values.get(fraction)
-    trivial = conditions.trivial_return((run for g in result.groups for run in g.runs), fraction)
-    return value is not None and trivial is not None and value <= trivial
+    return conditions.trivial_crossing((run for g in result.groups for run in g.runs), fraction) is not None
 
 
 def page_fraction(results: Sequence[Results]) -> float:
