@@ -132,7 +132,8 @@ claims:
     run_dir: campaign/stores/mujoco-hopper
     a: ppo_zoo
     b: es
-    needed_timesteps: 1_000_000
+    needed_timesteps: 6_550_000    # the paper's own Hopper budget (protocols/paper/mujoco.yaml)
+    note: "Every Hopper entry had 1M env steps. rl-baselines3-zoo's own PPO settings, run with zoo's scripts on Hopper-v3 over 5 seeds, show the same curve (near 1000, down below 100, back to 1000: DLR-RM/rl-baselines3-zoo issue #376)."
   - id: walker-ppo-unstable
     paper: PPO is inconsistent across seeds on Walker2d, ES more stable
     test: seed_sensitive
@@ -155,8 +156,8 @@ claims:
     a: es_ppo
     b: ppo_zoo_es_net
     expect: no_effect
-    needed_timesteps: 1_000_000
-    note: es_ppo (500k ES steps, charged, then rl-zoo's Hopper PPO on the ES network) against the same PPO without the ES phase.
+    needed_timesteps: 6_550_000    # the paper's own Hopper budget (protocols/paper/mujoco.yaml)
+    note: "es_ppo (500k ES steps, charged, then rl-zoo's Hopper PPO on the ES network) against the same PPO without the ES phase. Both stood still (returns near the 998.8 that standing still earns) in all 5 seeds of 1M env steps."
   # Rows 19-20 were added after rows 3-4 were graded: at 25% the ES->DQN runs often cross
   # inside their ES phase (their crossing is then es's own, step for step), so rows 3-4 partly
   # time ES alone. The paper's words are "reaching higher rewards faster than DRL-only

@@ -299,9 +299,19 @@ def _budget(results: Results, group: Group) -> str:
 
 
 def _cost(claim: Claim, groups: Sequence[Group]) -> str:
-    """The measured CPU cost of a budget that would test the claim (``needed_timesteps``)."""
+    """The measured CPU cost of a budget that would test the claim (``needed_timesteps``).
+
+    Where every run already trained ``needed_timesteps`` env steps, that budget has been tried
+    and did not test the claim: the text says so instead of costing it.
+    """
     if claim.needed_timesteps is None:
         return ""
+    trained = [r.final.timesteps for g in groups for r in g.runs]
+    if trained and min(trained) >= claim.needed_timesteps:
+        return (
+            f"; every run already trained at least {claim.needed_timesteps:,} env steps "
+            "(the claim's needed_timesteps): a larger budget is needed"
+        )
     parts = []
     for g in groups:
         per_step = [r.final.cpu_seconds / r.final.timesteps for r in g.runs if r.final.timesteps > 0]

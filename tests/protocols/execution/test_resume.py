@@ -8,6 +8,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -50,6 +51,27 @@ def _progress(db: Path) -> tuple[int, int]:
     return finished, partial
 
 
+def _wait_for_progress(
+    proc: subprocess.Popen, db: Path, ready: Callable[[int, int], bool], timeout_s: float
+) -> None:
+    """Poll the store until ``ready(finished, partial)`` holds; fail if the process dies first."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if ready(*_progress(db)):
+            return
+        assert proc.poll() is None, proc.stderr.read().decode()
+        time.sleep(0.05)
+    pytest.fail("the run never got half-way")
+
+
+def _assert_exited(pids: list[int]) -> None:
+    """Each pid is gone or a zombie (its parent has not reaped it yet)."""
+    time.sleep(0.5)
+    for pid in pids:
+        stat = Path(f"/proc/{pid}/stat")
+        assert not stat.exists() or stat.read_text().split(") ")[1][0] == "Z", f"worker {pid} left running"
+
+
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_kill_9_then_resume(tmp_path, jobs):
     path = write(tmp_path, PROTOCOL)
@@ -70,17 +92,9 @@ def test_kill_9_then_resume(tmp_path, jobs):
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     workers: list[int] = []
-    deadline = time.monotonic() + 120
     try:
         # kill once a run has finished and another is half-way through its curve
-        while time.monotonic() < deadline:
-            finished, partial = _progress(db)
-            if finished >= 1 and partial >= 2:
-                break
-            assert proc.poll() is None, proc.stderr.read().decode()
-            time.sleep(0.05)
-        else:
-            pytest.fail("the run never got half-way")
+        _wait_for_progress(proc, db, lambda finished, partial: finished >= 1 and partial >= 2, 120)
         workers = child_pids(proc.pid) if jobs > 1 else []
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
@@ -89,10 +103,7 @@ def test_kill_9_then_resume(tmp_path, jobs):
             proc.kill()
         proc.stderr.close()
     # workers die with their parent (PR_SET_PDEATHSIG): nobody keeps writing
-    time.sleep(0.5)
-    for pid in workers:
-        stat = Path(f"/proc/{pid}/stat")
-        assert not stat.exists() or stat.read_text().split(") ")[1][0] == "Z", f"orphan worker {pid}"
+    _assert_exited(workers)
 
     with Store(out) as store:
         before = {r.run_id: r for r in store.runs()}
@@ -130,16 +141,9 @@ def test_sigterm_stops_with_one_line_and_resumes(tmp_path):
     db = out / "store.sqlite"
     cmd = [sys.executable, "-m", "es_bench.cli", "run", str(path), "--out", str(out), "--jobs", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 300
     try:
-        while time.monotonic() < deadline:
-            _, partial = _progress(db)
-            if partial >= 2:  # a run part-way through its curve
-                break
-            assert proc.poll() is None, proc.stderr.read().decode()
-            time.sleep(0.05)
-        else:
-            pytest.fail("the run never got half-way")
+        # a run part-way through its curve
+        _wait_for_progress(proc, db, lambda _finished, partial: partial >= 2, 300)
         workers = child_pids(proc.pid)
         os.kill(proc.pid, signal.SIGTERM)
         code = proc.wait(timeout=30)
@@ -151,10 +155,7 @@ def test_sigterm_stops_with_one_line_and_resumes(tmp_path):
     assert code == 143
     assert "es-bench: stopped by SIGTERM; rerun the same command to resume" in err
     assert "Traceback" not in err
-    time.sleep(0.5)
-    for pid in workers:
-        stat = Path(f"/proc/{pid}/stat")
-        assert not stat.exists() or stat.read_text().split(") ")[1][0] == "Z", f"worker {pid} left running"
+    _assert_exited(workers)
     with Store(out) as store:
         assert "running" in {r.status for r in store.runs()}
     assert main(["run", str(path), "--out", str(out), "--quiet", "--no-report"]) == 0

@@ -19,6 +19,7 @@ from es_bench.errors import ConfigError
 from es_bench.protocols.results import stats
 from es_bench.protocols.results.claims import (
     ClaimsFile,
+    Verdict,
     grade_claims,
     load_claims,
     render_findings,
@@ -56,17 +57,31 @@ def test_sooner_confirmed_and_refuted_by_the_newcombe_interval(base: Path) -> No
     assert _grade(base, test="sooner", a="dqn", b="es[sigma=0.01]").startswith("**refuted** (steps)")
 
 
-def test_sooner_is_not_testable_when_a_side_reached_it_in_half_its_seeds_or_less(base: Path) -> None:
+def _sparse_sooner(base: Path, needed_timesteps: int) -> Verdict:
+    """Grade es[sigma=0.1] (1 seed of 4 reaches 25%) against dqn, costing ``needed_timesteps``."""
     spec = _spec(
         {"id": "c", "paper": "p", "test": "sooner", "run_dir": "store", "a": "es[sigma=0.1]", "b": "dqn",
-         "needed_timesteps": 1_000_000}
+         "needed_timesteps": needed_timesteps}
     )
     (v,) = grade_claims(spec, base)
     assert v.verdict == "not testable at this budget"
+    return v
+
+
+def test_sooner_is_not_testable_when_a_side_reached_it_in_half_its_seeds_or_less(base: Path) -> None:
+    v = _sparse_sooner(base, 1_000_000)
     assert "es[sigma=0.1] reached 25% in at most half of the seeds" in v.measured
     # the cost of a budget that would test it, from the runs' measured CPU seconds per env step:
     # 200 CPU s / 100,000 steps = 2 ms a step, x 1M steps x 4 seeds = 8,000 CPU s = 2.222 CPU h
     assert "es[sigma=0.1] 2.222 CPU h" in v.measured
+
+
+def test_a_needed_budget_the_runs_already_had_is_not_costed(base: Path) -> None:
+    # the synthetic runs trained 100,000 env steps: a "needed" budget of 100,000 was tried already
+    v = _sparse_sooner(base, 100_000)
+    assert "every run already trained at least 100,000 env steps" in v.measured
+    assert "a larger budget is needed" in v.measured
+    assert "CPU h" not in v.measured
 
 
 def test_a_no_effect_claim_is_refuted_by_a_confirmed_effect(base: Path) -> None:
