@@ -23,7 +23,12 @@ rule: |
   side, and **inconclusive** otherwise. A claim that something does not help is "no effect
   detected" when the interval includes no difference (weaker than confirmed). Times are
   compared at the two sides' common horizon; env steps come first, training seconds second
-  (seconds depend on the machine: the evidence column says when runs shared a core).
+  (seconds depend on the machine: the evidence column says when runs shared a core). Added
+  2026-12-24, when the campaign's sessions began to land on a second kind of machine (AMD EPYC
+  beside the Intel Xeon of the earlier sessions) and before any graded row mixed the two:
+  seconds are compared only between runs on one CPU; a claim graded in seconds whose runs ran
+  on several, or one where a seconds budget stopped a side's runs (the same seconds buy more env
+  steps on a faster CPU), is **not testable on mixed machines**.
 
 claims:
   - id: flappy-es-sooner-than-tuned-dqn

@@ -100,9 +100,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--rerun",
-        choices=["contended"],
+        choices=["contended", "other-cpu"],
         help="contended: run again the finished runs that got less than 90%% of a core "
-        "(their earlier results are replaced; steps come out the same, seconds do not)",
+        "(their earlier results are replaced; steps come out the same, seconds do not); "
+        "other-cpu: run again the finished runs that ran on a machine with another CPU, so "
+        "that seconds (and what a seconds budget buys) come from this machine",
     )
 
     validate = sub.add_parser("validate", help="check a protocol file and show its runs")

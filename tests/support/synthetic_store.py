@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sqlite3
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -248,3 +249,49 @@ def build_configurations(run_dir: Path, algorithms: Mapping[str, dict], runs: li
             store.finish_run(rec.run_id, attempt, metrics, [threshold])
         store.end_session(session)
     return run_dir
+
+
+def add_session(
+    run_dir: Path,
+    where: str,
+    *,
+    cpu: str | None = "Synthetic CPU",
+    dirty: bool = False,
+    commit: str | None = None,
+    command: str = "es-bench run p.yaml --out store",
+) -> None:
+    """Record a second session (id 2) and make it the one that ran the runs ``where`` selects.
+
+    Args:
+        run_dir: A store made by :func:`build`.
+        where: An SQL condition on the ``runs`` table, e.g. ``"entry = 'dqn'"``.
+        cpu: The session's ``machine.cpu`` (None: a provenance without a machine).
+        dirty: Whether its git tree was dirty.
+        commit: Its commit (default: the first session's).
+        command: Its command line.
+    """
+    provenance = json.loads(json.dumps(PROVENANCE))
+    provenance["git"]["dirty"] = dirty
+    if commit is not None:
+        provenance["git"]["commit"] = commit
+    if cpu is None:
+        del provenance["machine"]
+    else:
+        provenance["machine"]["cpu"] = cpu
+    con = sqlite3.connect(run_dir / "store.sqlite")
+    with con:
+        con.execute(
+            "INSERT INTO sessions(session_id, started_at, finished_at, command, provenance) "
+            "VALUES (2, 1, 2, ?, ?)",
+            (command, json.dumps(provenance)),
+        )
+        con.execute(f"UPDATE runs SET session_id = 2 WHERE {where}")
+    con.close()
+
+
+def set_stop_reason(run_dir: Path, reason: str) -> None:
+    """Make every finished run of a store stopped by ``reason`` (``"timesteps"`` or ``"seconds"``)."""
+    con = sqlite3.connect(run_dir / "store.sqlite")
+    with con:
+        con.execute("UPDATE final SET stop_reason = ?", (reason,))
+    con.close()

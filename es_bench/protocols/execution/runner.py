@@ -409,8 +409,30 @@ def _selected_entries(entries: Sequence[str], only: Sequence[str] | None) -> set
     return set(only)
 
 
-RERUN_CHOICES: tuple[str | None, ...] = (None, "contended")
+RERUN_CHOICES: tuple[str | None, ...] = (None, "contended", "other-cpu")
 """What ``run_protocol(rerun=...)`` (``es-bench run --rerun``) accepts."""
+
+
+def _reset_other_cpu(store: Store, candidates: set[str], progress: bool, run_dir: Path) -> None:
+    """Put the finished runs among ``candidates`` that ran on another CPU back to pending.
+
+    ``--rerun other-cpu``: the runs whose session recorded a ``machine.cpu`` other than this
+    machine's run again here, so that the entries' seconds (and what a seconds budget buys)
+    come from one machine. Runs whose session recorded no CPU are kept.
+    """
+    here = provenance.machine_info()["cpu"]
+    cpu_of = {s.session_id: (s.provenance.get("machine") or {}).get("cpu") for s in store.sessions()}
+    other = sorted(
+        r.run_id for r in store.runs(status="finished")
+        if r.run_id in candidates and cpu_of.get(r.session_id) not in (None, here)
+    )
+    n = store.reset_runs(other)
+    if progress:
+        print(
+            f"{run_dir}: {n} run(s) that ran on another CPU than this machine's ({here}) "
+            "put back to pending; they run again now",
+            file=sys.stderr,
+        )
 
 
 def _reset_contended(store: Store, candidates: set[str], progress: bool, run_dir: Path) -> None:
@@ -458,6 +480,8 @@ def run_protocol(
         rerun: ``"contended"``: first put the finished runs (of the selected entries) that got
             less than 90% of a core back to pending, deleting their results, so that they run
             again on a quieter machine. Their env steps come out the same; their seconds do not.
+            ``"other-cpu"``: the same for the finished runs that ran on a machine whose CPU is
+            not this one's, so that the selected entries' seconds come from one machine.
 
     Returns:
         What was run.
@@ -503,8 +527,9 @@ def run_protocol(
             if grew and progress:
                 new = sum(s.run_id not in known for s in specs)
                 print(f"{run_dir}: the study grows by {new} run(s); finished runs are kept", file=sys.stderr)
-            if rerun == "contended":
-                _reset_contended(store, {s.run_id for s in specs if s.entry in selected}, progress, run_dir)
+            if rerun is not None:
+                reset = _reset_contended if rerun == "contended" else _reset_other_cpu
+                reset(store, {s.run_id for s in specs if s.entry in selected}, progress, run_dir)
             finished = {r.run_id for r in store.runs(status="finished")}
             todo = [
                 s for s in execution_order(specs) if s.run_id not in finished and s.entry in selected

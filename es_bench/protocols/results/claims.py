@@ -13,6 +13,10 @@ each claim one verdict:
 * **not testable at this threshold**: the claim's threshold (``fraction`` of optimal) is at or
   below the trivial return stored with it (what standing still earns, for example), so reaching
   it says nothing about learning; the claim needs a higher ``fraction``;
+* **not testable on mixed machines**: the compared runs ran on machines with different CPUs
+  and the answer depends on the machine: the claim is graded in seconds, or a side's runs were
+  stopped by a seconds budget (``budget.seconds``), which buys more env steps on a faster CPU.
+  (Env-step verdicts of step budgets stand; only their seconds comparison is withheld.)
 * **confirmed** / **refuted**: the 95% interval of the effect excludes "no difference" in the
   claim's / the opposite direction;
 * **inconclusive**: testable, but the interval includes "no difference".
@@ -63,6 +67,9 @@ from es_bench.protocols.results import stats
 from es_bench.protocols.results.conditions import (
     contended_runs,
     dirty_sessions,
+    machines,
+    mixed_machines_text,
+    seconds_capped,
     trivial_crossing,
     trivial_return,
 )
@@ -83,6 +90,10 @@ LEVEL = 0.05
 """Significance level of the Brown–Forsythe test (the intervals are 95%)."""
 TRIVIAL_THRESHOLD = "not testable at this threshold"
 """The verdict of a claim whose threshold is at or below the trivial return."""
+MIXED_MACHINES = "not testable on mixed machines"
+"""The verdict of a claim whose answer depends on the machine while its runs ran on several:
+one graded in seconds, or one where a seconds budget stopped runs (what it buys in env steps
+depends on the CPU)."""
 
 
 class _Spec(BaseModel):
@@ -279,6 +290,9 @@ def _evidence(results: Results, groups: Sequence[Group], budget: str) -> str:
         conditions.append("⚠ dirty tree")
     if contended:
         conditions.append(f"⚠ contended [{len(contended)}/{n_runs} runs]: seconds overstate")
+    mixed = mixed_machines_text(machines([(results, groups)]))
+    if mixed:
+        conditions.append(f"{mixed}: seconds not comparable")
     state = "; ".join(conditions) if conditions else "clean commit, uncontended"
     return (
         f"`{results.name}` (`{results.protocol_name}`), {budget}, {_seeds(groups)}, "
@@ -400,6 +414,14 @@ def _sooner(claim: Claim, ra: Results, rb: Results) -> Verdict:
             evidence,
         )
     by_steps = _graded(_direction(pair.faster_steps[f]), claim.expect)
+    cpus = machines([(ra, [ga]), (rb, [gb])])
+    if len(cpus) > 1:
+        withheld = f"not compared (runs on {len(cpus)} machines: {'; '.join(cpus)})"
+        if claim.clock == "seconds":
+            verdict = f"{MIXED_MACHINES} (seconds); in env steps {by_steps}, in seconds {withheld}"
+        else:
+            verdict = f"**{by_steps}** (steps); in seconds {withheld}"
+        return Verdict(claim, verdict, measured, evidence)
     by_seconds = _graded(_direction(pair.faster[f]), claim.expect)
     headline = by_steps if claim.clock == "steps" else by_seconds
     verdict = f"**{headline}** ({claim.clock}); in env steps {by_steps}, in seconds {by_seconds}"
@@ -570,8 +592,38 @@ def grade_claims(spec: ClaimsFile, base: str | Path = ".") -> list[Verdict]:
             continue
         ra = results(claim.run_dir)
         rb = results(claim.b_run_dir) if claim.b_run_dir else ra
-        verdicts.append(_TESTS[claim.test](claim, ra, rb))
+        verdict = _TESTS[claim.test](claim, ra, rb)
+        verdicts.append(_machine_bound(verdict, ra, rb) or verdict)
     return verdicts
+
+
+def _machine_bound(verdict: Verdict, ra: Results, rb: Results) -> Verdict | None:
+    """``not testable on mixed machines`` for a graded claim whose seconds budget bought different data.
+
+    A run stopped by its seconds budget trained as many env steps as its machine managed in
+    that time, so where the compared runs ran on several CPUs neither their steps nor their
+    returns are on one footing. Verdicts that grade nothing yet (not yet run, not testable)
+    are kept as they are.
+
+    Returns:
+        The replacement verdict, or None to keep ``verdict``.
+    """
+    claim = verdict.claim
+    if verdict.verdict in ("not yet run", "not testable at this budget", TRIVIAL_THRESHOLD):
+        return None
+    entry = claim.test == "hyper_sensitive"
+    sides = [(ra, _groups(ra, claim.a, entry=entry))]
+    if claim.b is not None:
+        sides.append((rb, _groups(rb, claim.b, entry=entry)))
+    capped = [label for _, groups in sides for label in seconds_capped(groups)]
+    cpus = machines(sides)
+    if not capped or len(cpus) < 2:
+        return None
+    why = (
+        f"; {', '.join(capped)}: runs stopped by a seconds budget, on {len(cpus)} machines "
+        f"({'; '.join(cpus)}): the env steps that budget bought depend on the CPU"
+    )
+    return Verdict(claim, MIXED_MACHINES, verdict.measured + why, verdict.evidence)
 
 
 def render_findings(spec: ClaimsFile, verdicts: Sequence[Verdict]) -> str:

@@ -14,6 +14,10 @@ from here, so they mark the same things in the same words:
   ``paper`` (``f * optimal``); runs of schema 1 predate the choice and are ``random_offset``.
 * **trivial thresholds**: a threshold at or below the return of the env's trivial policy
   (never flap, stand still, zero action), recorded with each threshold since schema 2.
+* **mixed machines**: runs of one comparison (a table row, both sides of a claim) that ran on
+  machines with different CPUs (``machine.cpu`` of the sessions' provenance). Env steps do not
+  depend on the machine; seconds do, and so does what a seconds budget (``budget.seconds``)
+  buys, so their seconds are not compared, nor anything a seconds cap stopped.
 * **crossing resolution**: how finely a crossing was measured, ``(steps - prev_steps) / steps``
   with ``prev_steps`` the evaluation before it (schema 2).
 """
@@ -37,9 +41,12 @@ __all__ = [
     "definition_formula",
     "dirty_sessions",
     "has_resolution",
+    "machines",
     "max_resolution",
+    "mixed_machines_text",
     "resolution_text",
     "run_conditions",
+    "seconds_capped",
     "threshold_definition",
     "trivial_return",
     "trivial_text",
@@ -85,6 +92,35 @@ def dirty_sessions(results: Results, sessions: Iterable[SessionRecord] | None = 
     """Whether any ``es-bench run`` on the directory (or of ``sessions``) ran from a dirty tree."""
     chosen = results.sessions if sessions is None else sessions
     return any(bool(dig(s.provenance, "git", "dirty")) for s in chosen)
+
+
+def machines(sides: Iterable[tuple[Results, Iterable[Group]]]) -> list[str]:
+    """The distinct CPUs of the sessions that ran some groups' finished runs, sorted.
+
+    Args:
+        sides: ``(results, groups)`` pairs: the groups of one comparison, from one store or more.
+
+    Returns:
+        The ``machine.cpu`` values of those sessions' provenance; sessions that recorded none
+        are left out (an unknown machine is not counted as another one).
+    """
+    cpus = set()
+    for results, groups in sides:
+        for session in results.group_sessions(*groups):
+            cpu = dig(session.provenance, "machine", "cpu")
+            if cpu:
+                cpus.add(str(cpu))
+    return sorted(cpus)
+
+
+def mixed_machines_text(cpus: Sequence[str]) -> str:
+    """``"⚠ mixed machines [AMD EPYC; Intel Xeon]"`` for more than one CPU, else ``""``."""
+    return f"⚠ mixed machines [{'; '.join(cpus)}]" if len(cpus) > 1 else ""
+
+
+def seconds_capped(groups: Iterable[Group]) -> list[str]:
+    """The labels of the groups with a run that its seconds budget stopped (``stop_reason``)."""
+    return [g.label for g in groups if any(r.final.stop_reason == "seconds" for r in g.runs)]
 
 
 def threshold_definition(protocol: Mapping[str, Any]) -> str:

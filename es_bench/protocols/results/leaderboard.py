@@ -130,7 +130,10 @@ def _threshold_cell(result: Results, s: GroupSummary, fraction: float) -> str:
 
 
 def _conditions_cell(result: Results, s: GroupSummary) -> str:
-    """``⚠ incomplete [n/N runs finished]``, ``⚠ dirty tree``, ``⚠ contended [n/N runs]`` or ``ok``.
+    """The row's warnings, ``; ``-joined, or ``ok``.
+
+    ``⚠ incomplete [n/N runs finished]``, ``⚠ dirty tree``, ``⚠ contended [n/N runs]``,
+    ``⚠ mixed machines [CPU; CPU]``.
 
     Only the sessions that ran this configuration's finished runs count for the dirty tree.
     """
@@ -143,6 +146,9 @@ def _conditions_cell(result: Results, s: GroupSummary) -> str:
     contended = conditions.contended_runs([s.group])
     if contended:
         marks.append(f"⚠ contended [{len(contended)}/{len(s.group.runs)} runs]")
+    mixed = conditions.mixed_machines_text(conditions.machines([(result, [s.group])]))
+    if mixed:
+        marks.append(mixed)
     return "; ".join(marks) or "ok"
 
 
@@ -280,7 +286,9 @@ def _env_page(env_id: str, results: Sequence[Results], run_dirs: Sequence[str], 
         f"than {conditions.CONTENDED_RATIO:.0%} of a core (training CPU seconds / training seconds "
         f"< {conditions.CONTENDED_RATIO:g}), so their seconds overstate what the algorithm needs; "
         "`⚠ incomplete [n/N runs finished]`: the configuration still has runs to run, so the row "
-        "shows n seeds; `ok`: none of these. Hardware, commit and reproduce name the sessions "
+        "shows n seeds; `⚠ mixed machines [CPU; CPU]`: the row's runs ran on machines with "
+        "different CPUs, so its seconds mix machines (and, where a seconds budget stopped runs, "
+        "so do its env steps); `ok`: none of these. Hardware, commit and reproduce name the sessions "
         "that ran the row's runs (`; then`: the commands in the order they ran)."
     )
     lines = [

@@ -320,7 +320,7 @@ def _threshold_section(results: Results, summaries: Sequence[GroupSummary]) -> l
 
 
 def _conditions_section(results: Results) -> list[str]:
-    """The sessions, dirty trees and contended runs: what the numbers' conditions were."""
+    """The sessions, dirty trees, mixed machines and contended runs: what the numbers' conditions were."""
     lines = [
         "## Run conditions",
         "",
@@ -338,6 +338,14 @@ def _conditions_section(results: Results) -> list[str]:
         lines += [
             "⚠ dirty tree: a session ran from a git working tree with uncommitted changes, so the "
             "commit above does not pin the code that ran.",
+            "",
+        ]
+    cpus = conditions.machines([(results, results.groups)])
+    if len(cpus) > 1:
+        lines += [
+            f"⚠ mixed machines: the finished runs ran on {len(cpus)} CPUs ({'; '.join(cpus)}): "
+            "compare seconds only between runs of one machine (the sessions table names each "
+            "session's), and env steps too where a seconds budget stopped runs.",
             "",
         ]
     if not contended:

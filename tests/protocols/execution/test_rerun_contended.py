@@ -1,8 +1,10 @@
-"""``es-bench run --rerun contended``: runs that shared a core run again, the others are kept."""
+"""``es-bench run --rerun contended|other-cpu``: runs that shared a core (or ran on another
+CPU) run again, the others are kept."""
 
 from __future__ import annotations
 
 import gc
+import json
 import os
 import sqlite3
 from pathlib import Path
@@ -105,6 +107,41 @@ def test_rerun_with_nothing_contended_runs_nothing(tmp_path, capsys):
     code = main(["run", str(proto), "--out", str(out), "--rerun", "contended", "--no-report"])
     assert code == 0
     assert "0 contended run(s)" in capsys.readouterr().err
+
+
+def _move_to_session(out, label: str, provenance: dict) -> list[str]:
+    """Record a session with ``provenance`` and make it the one that ran the run ``label``."""
+    con = sqlite3.connect(out / "store.sqlite")
+    try:
+        cur = con.execute(
+            "INSERT INTO sessions(started_at, finished_at, command, provenance) VALUES (1, 2, 'x', ?)",
+            (json.dumps(provenance),),
+        )
+        ids = [r[0] for r in con.execute("SELECT run_id FROM runs WHERE label = ?", (label,))]
+        con.executemany("UPDATE runs SET session_id = ? WHERE run_id = ?", [(cur.lastrowid, i) for i in ids])
+        con.commit()
+    finally:
+        con.close()
+    return ids
+
+
+def test_rerun_other_cpu_runs_again_the_runs_of_other_machines(tmp_path, capsys):
+    proto = write(tmp_path, PROTOCOL)
+    out = tmp_path / "out"
+    _first_run(proto, out)
+    other = {"machine": {"cpu": "Some Other CPU"}}
+    moved = _move_to_session(out, "dqn seed=0", other) + _move_to_session(out, "dqn seed=1", other)
+    _move_to_session(out, "es seed=1", {})  # no machine recorded: kept
+    runs0, finals0, _ = _state(out)
+    argv = ["run", str(proto), "--out", str(out), "--rerun", "other-cpu", "--no-report"]
+    assert main(argv) == 0
+    assert "2 run(s) that ran on another CPU than this machine's" in capsys.readouterr().err
+    runs1, finals1, _ = _state(out)
+    again = sorted(i for i in runs1 if runs1[i].attempts != runs0[i].attempts)
+    assert again == sorted(moved)
+    assert all(finals1[i] == finals0[i] for i in runs1 if i not in again)
+    # they ran in this session, on this machine: a second rerun has nothing to do
+    assert run_protocol(proto, out=out, progress=False, rerun="other-cpu").outcomes == []
 
 
 def test_rerun_bad_choice_is_one_line(tmp_path, capsys):

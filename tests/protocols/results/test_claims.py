@@ -7,8 +7,6 @@ final returns 10-40 (es[sigma=0.01]), 0-30 (es[sigma=0.1]), 5-8 (dqn).
 
 from __future__ import annotations
 
-import json
-import sqlite3
 import textwrap
 from pathlib import Path
 
@@ -134,17 +132,9 @@ def test_a_threshold_at_or_below_the_trivial_return_tests_nothing(tmp_path: Path
 def test_the_evidence_names_only_the_sessions_that_ran_the_claims_runs(tmp_path: Path) -> None:
     # a second session, from a dirty tree at another commit, ran es_dqn seeds 0-1 only
     synthetic_store.build(tmp_path / "store")
-    provenance = json.loads(json.dumps(synthetic_store.PROVENANCE))
-    provenance["git"].update(dirty=True, commit="fedcba987654")
-    con = sqlite3.connect(tmp_path / "store" / "store.sqlite")
-    with con:
-        con.execute(
-            "INSERT INTO sessions(session_id, started_at, finished_at, command, provenance) "
-            "VALUES (2, 1, 2, ?, ?)",
-            ("es-bench run p.yaml --out store", json.dumps(provenance)),
-        )
-        con.execute("UPDATE runs SET session_id = 2 WHERE entry = 'es_dqn' AND seed < 2")
-    con.close()
+    synthetic_store.add_session(
+        tmp_path / "store", "entry = 'es_dqn' AND seed < 2", dirty=True, commit="fedcba987654"
+    )
 
     def evidence(a: str) -> str:
         claim = {"id": "c", "paper": "p", "test": "higher_final", "run_dir": "store", "a": a, "b": "dqn"}
@@ -154,6 +144,46 @@ def test_the_evidence_names_only_the_sessions_that_ran_the_claims_runs(tmp_path:
 
     assert "commit `0123456789ab`; clean commit, uncontended" in evidence("es[sigma=0.01]")
     assert "commit `0123456789ab`, `fedcba987654+dirty`; ⚠ dirty tree" in evidence("es_dqn")
+
+
+def _mixed(tmp_path: Path, stop_reason: str, cpu: str | None = "Other CPU") -> Path:
+    """The synthetic store with its dqn runs run by a second session on ``cpu``."""
+    synthetic_store.build(tmp_path / "store")
+    synthetic_store.add_session(tmp_path / "store", "entry = 'dqn'", cpu=cpu)
+    synthetic_store.set_stop_reason(tmp_path / "store", stop_reason)
+    return tmp_path
+
+
+def test_mixed_machines_withhold_the_seconds_of_a_step_budget(tmp_path: Path) -> None:
+    base = _mixed(tmp_path, "timesteps")
+    claim = {"id": "c", "paper": "p", "test": "sooner", "run_dir": "store", "a": "es[sigma=0.01]", "b": "dqn"}
+    (steps,) = grade_claims(_spec(claim), base)
+    assert steps.verdict == (
+        "**confirmed** (steps); in seconds not compared (runs on 2 machines: Other CPU; Synthetic CPU)"
+    )
+    assert "⚠ mixed machines [Other CPU; Synthetic CPU]: seconds not comparable" in steps.evidence
+    (seconds,) = grade_claims(_spec({**claim, "clock": "seconds"}), base)
+    assert seconds.verdict.startswith("not testable on mixed machines (seconds); in env steps confirmed")
+    # a final-return claim at a step budget does not depend on the machine
+    assert _grade(base, test="higher_final", a="es[sigma=0.01]", b="dqn").startswith("**")
+
+
+def test_a_seconds_budget_on_mixed_machines_grades_nothing(tmp_path: Path) -> None:
+    # the synthetic runs stop at their 100-s budget: on another CPU it buys other env steps
+    base = _mixed(tmp_path, "seconds")
+    claim = {"id": "c", "paper": "p", "run_dir": "store", "a": "es[sigma=0.01]", "b": "dqn"}
+    for test in ("sooner", "higher_final", "seed_sensitive"):
+        (v,) = grade_claims(_spec({**claim, "test": test}), base)
+        assert v.verdict == "not testable on mixed machines", test
+        assert "es[sigma=0.01], dqn: runs stopped by a seconds budget, on 2 machines" in v.measured
+    # the same comparison within one machine is graded
+    (one,) = grade_claims(_spec({**claim, "test": "sooner", "b": "es_dqn"}), base)
+    assert one.verdict.startswith("**")
+
+
+def test_a_session_that_recorded_no_machine_is_not_another_machine(tmp_path: Path) -> None:
+    base = _mixed(tmp_path, "seconds", cpu=None)
+    assert _grade(base, test="sooner", a="es[sigma=0.01]", b="dqn").startswith("**confirmed** (steps)")
 
 
 def test_plateau_needs_a_flat_curve(base: Path) -> None:

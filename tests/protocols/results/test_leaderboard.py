@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import os
 import sqlite3
 from pathlib import Path
 
 import pytest
-from support.synthetic_store import PROVENANCE, build
+from support.synthetic_store import add_session, build
 
 from es_bench.protocols.results import stats
 from es_bench.protocols.results.leaderboard import SOURCES_FILENAME, env_slug, write_leaderboards
@@ -96,8 +95,11 @@ def test_table_rows_ranked_with_provenance(boards):
     assert "crossing resolution" not in text  # no run recorded the evaluation before its crossing
 
 
-def _page(root: Path, **kw) -> tuple[str, list[list[str]]]:
+def _page(root: Path, prepare=None, **kw) -> tuple[str, list[list[str]]]:
+    """The page of one synthetic store (``build(**kw)``, then ``prepare(run_dir)``) and its rows."""
     run_dir = build(root / "runs" / "one", name="one", **kw)
+    if prepare is not None:
+        prepare(run_dir)
     (page, *_) = write_leaderboards([run_dir], root / "boards")
     text = page.read_text(encoding="utf-8")
     header = next(line for line in text.splitlines() if line.startswith("| rank |"))
@@ -138,22 +140,34 @@ def test_dirty_and_contended_rows_are_marked(tmp_path):
     }
 
 
+def test_a_row_whose_runs_ran_on_machines_with_other_cpus_is_marked(tmp_path):
+    # dqn seeds 0-1 ran again on another CPU; es_dqn seeds 0-1 in a session that recorded none
+    def second_sessions(run_dir):
+        add_session(run_dir, "entry = 'dqn' AND seed < 2", cpu="Other CPU")
+        con = sqlite3.connect(run_dir / "store.sqlite")
+        with con:
+            con.execute(
+                "INSERT INTO sessions(session_id, started_at, finished_at, command, provenance) "
+                "VALUES (3, 1, 2, 'es-bench run p.yaml', '{}')"
+            )
+            con.execute("UPDATE runs SET session_id = 3 WHERE entry = 'es_dqn' AND seed < 2")
+        con.close()
+
+    text, rows = _page(tmp_path, prepare=second_sessions)
+    by_label = {r["algorithm"]: r["conditions"] for r in rows}
+    assert by_label["dqn"] == "⚠ incomplete [4/5 runs finished]; ⚠ mixed machines [Other CPU; Synthetic CPU]"
+    assert by_label["es_dqn"] == "ok" and by_label["es[sigma=0.01]"] == "ok"
+    assert "`⚠ mixed machines [CPU; CPU]`: the row's runs ran on machines with different CPUs" in text
+
+
 def test_provenance_and_command_are_those_of_the_sessions_that_ran_the_row(tmp_path):
     # the es_dqn runs were run again by a second session, from a dirty tree on other hardware,
     # whose command names the run directory by an absolute path
     run_dir = build(tmp_path / "runs" / "one", name="one")
-    provenance = json.loads(json.dumps(PROVENANCE))
-    provenance["git"].update(dirty=True, commit="fedcba987654")
     second = f"es-bench run protocols/quick/tiny.yaml --out {run_dir.resolve()} --rerun contended"
-    con = sqlite3.connect(run_dir / "store.sqlite")
-    with con:
-        con.execute(
-            "INSERT INTO sessions(session_id, started_at, finished_at, command, provenance) "
-            "VALUES (2, 1, 2, ?, ?)",
-            (second, json.dumps(provenance)),
-        )
-        con.execute("UPDATE runs SET session_id = 2 WHERE entry = 'es_dqn' AND seed < 2")
-    con.close()
+    add_session(
+        run_dir, "entry = 'es_dqn' AND seed < 2", dirty=True, commit="fedcba987654", command=second
+    )
     (page, *_) = write_leaderboards([run_dir], tmp_path / "boards")
     text = page.read_text(encoding="utf-8")
     header = next(line for line in text.splitlines() if line.startswith("| rank |"))

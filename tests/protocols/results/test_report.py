@@ -6,7 +6,7 @@ import re
 
 import pytest
 from matplotlib import image as mpimg
-from support.synthetic_store import build
+from support.synthetic_store import add_session, build
 
 from es_bench.errors import ConfigError
 from es_bench.protocols.results import stats
@@ -88,6 +88,17 @@ def test_regenerating_gives_identical_files(report):
     write_report(run_dir)
     after = {p.name: p.read_bytes() for p in sorted(path.parent.iterdir())}
     assert before == after
+
+
+def test_runs_on_machines_with_other_cpus_are_named(tmp_path):
+    run_dir = build(tmp_path / "tiny")
+    add_session(run_dir, "entry = 'dqn'", cpu="Other CPU")
+    text = write_report(run_dir).read_text(encoding="utf-8")
+    assert "⚠ mixed machines: the finished runs ran on 2 CPUs (Other CPU; Synthetic CPU)" in text
+
+
+def test_one_machine_is_not_mixed(report):
+    assert "mixed machines" not in report[2]
 
 
 def test_store_without_finished_runs(tmp_path):
