@@ -421,7 +421,7 @@ def _reset_other_cpu(store: Store, candidates: set[str], progress: bool, run_dir
     come from one machine. Runs whose session recorded no CPU are kept.
     """
     here = provenance.machine_info()["cpu"]
-    cpu_of = {s.session_id: (s.provenance.get("machine") or {}).get("cpu") for s in store.sessions()}
+    cpu_of = {s.session_id: s.cpu for s in store.sessions()}
     other = sorted(
         r.run_id for r in store.runs(status="finished")
         if r.run_id in candidates and cpu_of.get(r.session_id) not in (None, here)

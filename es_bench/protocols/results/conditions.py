@@ -104,13 +104,8 @@ def machines(sides: Iterable[tuple[Results, Iterable[Group]]]) -> list[str]:
         The ``machine.cpu`` values of those sessions' provenance; sessions that recorded none
         are left out (an unknown machine is not counted as another one).
     """
-    cpus = set()
-    for results, groups in sides:
-        for session in results.group_sessions(*groups):
-            cpu = dig(session.provenance, "machine", "cpu")
-            if cpu:
-                cpus.add(str(cpu))
-    return sorted(cpus)
+    cpus = {s.cpu for results, groups in sides for s in results.group_sessions(*groups)}
+    return sorted(cpus - {None})
 
 
 def mixed_machines_text(cpus: Sequence[str]) -> str:

@@ -237,3 +237,10 @@ class SessionRecord:
     finished_at: float | None
     command: str
     provenance: dict[str, Any]
+
+    @property
+    def cpu(self) -> str | None:
+        """The CPU model the session ran on (``machine.cpu``), or None where it recorded none."""
+        machine = self.provenance.get("machine")
+        cpu = machine.get("cpu") if isinstance(machine, dict) else None
+        return str(cpu) if cpu else None
