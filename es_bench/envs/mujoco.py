@@ -17,6 +17,13 @@ The study ("Evolution Strategies for Deep RL pretraining", which used Brax's ver
 tasks) reports "max" returns HalfCheetah 8000, Hopper 2500 and Walker2d 5000; they are the
 ``optimal`` reference scores (:func:`references`). ``mujoco`` is imported only when an env is
 built.
+
+MuJoCo 4 prints ``WARNING: compiler attribute 'settotalmass' is deprecated ...`` to stdout each
+time Gymnasium's ``half_cheetah.xml`` is compiled (that file sets the attribute; the model it
+builds is unchanged), which is hundreds of lines in a long ES->PPO log. When an env is first
+built and no MuJoCo warning handler is installed, es_bench installs one that drops that one
+message and turns every other MuJoCo warning into a Python ``RuntimeWarning``. A handler the
+user set with ``mujoco.set_mju_user_warning`` before is left in place.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from __future__ import annotations
 import difflib
 import importlib
 import inspect
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -80,10 +88,27 @@ def _env_class(task: MujocoTask) -> type[gym.Env]:
     # mujoco is a heavy optional dependency (the "mujoco" extra): imported only when an env is
     # built, so that `import es_bench` works, and stays fast, without it
     try:
-        import mujoco  # noqa: F401
+        import mujoco
     except ImportError as e:
         raise missing_dependency("mujoco", "mujoco", task.env_id) from e
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(forward_mujoco_warning)
     return getattr(importlib.import_module(task.module), task.class_name)
+
+
+# Warnings MuJoCo prints for Gymnasium's own model files that change nothing es_bench runs.
+KNOWN_HARMLESS_WARNINGS = ("compiler attribute 'settotalmass' is deprecated",)
+
+
+def forward_mujoco_warning(message: str) -> None:
+    """MuJoCo warning handler: drop :data:`KNOWN_HARMLESS_WARNINGS`, warn about the rest.
+
+    Args:
+        message: The text MuJoCo passes to its user warning callback.
+    """
+    if message.startswith(KNOWN_HARMLESS_WARNINGS):
+        return
+    warnings.warn(f"MuJoCo: {message}", RuntimeWarning, stacklevel=2)
 
 
 def valid_kwargs(env_id: str) -> list[str]:

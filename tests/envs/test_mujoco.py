@@ -21,6 +21,7 @@ from es_bench.envs.mujoco import (
     MAX_EPISODE_STEPS,
     TASKS,
     WALKER2D_ID,
+    forward_mujoco_warning,
 )
 
 SHAPES = {HALF_CHEETAH_ID: (17, 6), HOPPER_ID: (11, 3), WALKER2D_ID: (17, 6)}
@@ -94,3 +95,31 @@ def test_seeded_reset_is_deterministic():
     a, _ = env.reset(seed=4)
     b, _ = env.reset(seed=4)
     np.testing.assert_array_equal(a, b)
+
+
+def test_half_cheetah_build_does_not_print_the_settotalmass_deprecation(capfd):
+    # MuJoCo 4 prints it to stdout from C each time Gymnasium's half_cheetah.xml is compiled
+    gym.make(HALF_CHEETAH_ID).close()
+    captured = capfd.readouterr()
+    assert "settotalmass" not in captured.out + captured.err
+
+
+def test_other_mujoco_warnings_become_python_warnings():
+    with pytest.warns(RuntimeWarning, match=r"^MuJoCo: Nan, Inf or huge value in QACC"):
+        forward_mujoco_warning("Nan, Inf or huge value in QACC at DOF 0.")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        forward_mujoco_warning("compiler attribute 'settotalmass' is deprecated and will be removed")
+
+
+def test_a_warning_handler_the_user_set_is_kept():
+    import mujoco
+
+    before = mujoco.get_mju_user_warning()
+    received = []
+    mujoco.set_mju_user_warning(received.append)
+    try:
+        gym.make(HALF_CHEETAH_ID).close()
+    finally:
+        mujoco.set_mju_user_warning(before)
+    assert any("settotalmass" in message for message in received)
