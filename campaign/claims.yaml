@@ -183,3 +183,25 @@ claims:
     a: es_dqn[pretrain.timesteps=1000000]
     b: dqn_tuned
     note: Added after rows 3-4 were graded (see claims.yaml), at 50% of optimal.
+  # Rows 21-22 were added on 2026-12-25, when the Walker2d and HalfCheetah stores had every
+  # es_ppo run and 2 (Walker2d) and 3 (HalfCheetah) of their 5 ppo_zoo_es_net runs: the paper's
+  # pretraining takeaway is about MuJoCo as a whole ("Pretraining with ES does not improve PPO's
+  # training speed"), and these stores run the same pair as Hopper's row 18.
+  - id: walker-pretraining-no-help-ppo
+    paper: ES pretraining does not improve PPO's training speed (Walker2d)
+    test: sooner
+    run_dir: campaign/stores/mujoco-walker2d
+    a: es_ppo
+    b: ppo_zoo_es_net
+    expect: no_effect
+    needed_timesteps: 1_000_000
+    note: "es_ppo (500k ES steps, charged, then rl-zoo's Walker2d PPO on the ES network) against the same PPO and network without the ES phase. Added 2026-12-25, after 2 of the 5 ppo_zoo_es_net runs had been seen."
+  - id: halfcheetah-pretraining-no-help-ppo
+    paper: ES pretraining does not improve PPO's training speed (HalfCheetah)
+    test: sooner
+    run_dir: campaign/stores/mujoco-halfcheetah
+    a: es_ppo
+    b: ppo_zoo_es_net
+    expect: no_effect
+    needed_timesteps: 1_000_000
+    note: "es_ppo (500k ES steps, charged, then rl-zoo's HalfCheetah PPO on the ES network) against the same PPO and network without the ES phase. Added 2026-12-25, after 3 of the 5 ppo_zoo_es_net runs had been seen."
