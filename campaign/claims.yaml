@@ -104,7 +104,7 @@ claims:
     a: es
     value: 4
     needed_timesteps: 25_000_000
-    note: The store runs 5M env steps (3 seeds); the paper's ~25M would cost about 2.6 CPU h per seed here.
+    note: "The store runs 5M env steps (3 seeds); the paper's ~25M would cost about 2.6 CPU h per seed here. Caveat added 2026-12-25, after the runs: at 5M env steps es made only 3 generations (1.6M-2.2M env steps each, because candidates that never press FIRE after losing a life play to the 10,000-step cap), against the paper's ~500, so the flat curve the rule reads as a plateau is that of an ES that updated 3 times; the paper's ~25M at these generation sizes is about 13 generations."
   - id: breakout-pretraining-no-help
     paper: ES pretraining brings little to no benefit to DQN on Breakout
     test: sooner

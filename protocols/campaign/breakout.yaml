@@ -62,7 +62,12 @@ seeds: [0, 1, 2]
 budget: {timesteps: 2_000_000}
 eval: {first_steps: 50_000, ratio: 1.25, max_gap_steps: 200_000, episodes: 10, deterministic: true, max_episode_steps: 10_000}
 threshold: {definition: paper, fractions: [0.1, 0.25, 0.5]}
-executor: {kind: local, jobs: 1, threads_per_run: 1}
+# Stall timeout: ES beats its heartbeat once per generation, and a generation whose candidates
+# never press FIRE plays 250 games to the 10,000-step cap (2.5M env steps, about 2 CPU h here
+# at 2.8 CPU ms per step). With the default 900 s the first generation of es seed 0 was killed
+# as hung twice (2026-12-25, AMD EPYC, 'no progress for 900.7 s after 0 env steps'); 3 h
+# covers such a generation. Not part of any run's id: stores resume unchanged.
+executor: {kind: local, jobs: 1, threads_per_run: 1, stall_timeout_seconds: 10800}
 
 algorithms:
   dqn_zoo:
