@@ -5,7 +5,10 @@ Three ways to run the same generations (same seed, same work):
 * ``none``: no callback but the generation counter that stops ``learn`` (marked per generation);
 * ``per_step``: plus an ``EvalCallback`` and a ``CheckpointCallback`` (frequencies too large to
   fire, so only the dispatch is timed), called once per lockstep step before the update;
-* ``per_generation``: the same two callbacks marked ``per_generation``, called once per generation.
+* ``per_generation``: the same two callbacks marked ``per_generation``, called once per generation;
+* ``progress``: ``none`` plus a per-generation callback with a rollout-progress hook
+  (``es_bench_on_rollout_progress``, what the protocol runner's callback has): the rollouts look
+  at the clock every 8 lockstep steps and report about once a second.
 
 Runs are interleaved (the order rotates every repeat), in one process; prints the median seconds,
 the ratios to ``none`` and, for ``per_step``, the share of ``learn`` spent dispatching (timed
@@ -50,13 +53,31 @@ class Generations(BaseCallback):
         return self.model._n_updates < self.n
 
 
+class Progress(BaseCallback):
+    """A per-generation callback that only hears of each generation while it plays."""
+
+    es_bench_per_generation = True
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.reports = 0
+
+    def _on_step(self) -> bool:
+        return True
+
+    def es_bench_on_rollout_progress(self, num_timesteps: int) -> None:
+        self.reports += 1
+
+
 def run(mode: str, population: int, generations: int, tmp: str) -> tuple[float, float, int, int]:
     """``learn`` for ``generations`` generations: (seconds, dispatch seconds, env steps, lockstep steps)."""
     model = ESAlgo("MlpPolicy", "FlappyBird-v0", population_size=population, sigma=0.05,
                    learning_rate=0.005, seed=0, backend="serial")
     stop = Generations(generations)
     callbacks: list[BaseCallback] = [stop]
-    if mode != "none":
+    if mode == "progress":
+        callbacks.append(Progress())
+    elif mode != "none":
         watch = [EvalCallback(gym.make("FlappyBird-v0"), eval_freq=NEVER, verbose=0),
                  CheckpointCallback(save_freq=NEVER, save_path=tmp)]
         callbacks += [per_generation(c) for c in watch] if mode == "per_generation" else watch
@@ -89,7 +110,7 @@ def main() -> None:
     parser.add_argument("--populations", type=int, nargs="+", default=[16, 256, 1024])
     parser.add_argument("--tmp", default="/tmp/es_bench_callback_dispatch")
     args = parser.parse_args()
-    modes = ("none", "per_step", "per_generation")
+    modes = ("none", "per_step", "per_generation", "progress")
     print(f"{'population':>10} {'mode':>15} {'median s':>9} {'ratio':>6} {'dispatch':>8} "
           f"{'us/step':>7} {'env steps':>9} {'lockstep':>8}")
     for pop in args.populations:
@@ -99,7 +120,7 @@ def main() -> None:
         info: dict[str, tuple[int, int]] = {}
         run("none", pop, 2, args.tmp)  # warm-up (imports, first-call costs)
         for r in range(args.repeats):
-            for mode in modes[r % 3:] + modes[: r % 3]:
+            for mode in modes[r % len(modes):] + modes[: r % len(modes)]:
                 seconds, dispatch, steps, lockstep = run(mode, pop, args.generations, args.tmp)
                 times[mode].append(seconds)
                 info[mode] = (steps, lockstep)

@@ -18,6 +18,8 @@ replicas apply exactly the master's update.
 
 from __future__ import annotations
 
+import functools
+import inspect
 import os
 import time
 from abc import ABC, abstractmethod
@@ -29,7 +31,7 @@ import numpy as np
 
 from es_bench.algos.batched import ForwardSpec, make_forward
 from es_bench.algos.lanes import EnvRecipe
-from es_bench.algos.rollouts import EvalSettings, EvalTask, LockstepRollouts, PopulationResult
+from es_bench.algos.rollouts import EvalSettings, EvalTask, LockstepRollouts, PopulationResult, Pulse
 from es_bench.algos.strategy import Ask, AskTellStrategy, TellStats
 from es_bench.errors import bad_value
 
@@ -163,14 +165,21 @@ class Backend(ABC):
         """Send ``strategy``'s full state to every replica (backends with replicas)."""
 
     @abstractmethod
-    def evaluate(self, ask: Ask, task: EvalTask) -> PopulationResult:
-        """Evaluate every candidate of ``ask`` and return the results in candidate order."""
+    def evaluate(self, ask: Ask, task: EvalTask, pulse: Pulse | None = None) -> PopulationResult:
+        """Evaluate every candidate of ``ask`` and return the results in candidate order.
 
-    def generation(self, task: EvalTask, learning_rate: float) -> Generation:
+        Args:
+            ask: The generation's seeds.
+            task: Episode seeds and observation statistics.
+            pulse: Receives the env steps of the whole population played so far, while the
+                candidates play (each backend says how often).
+        """
+
+    def generation(self, task: EvalTask, learning_rate: float, pulse: Pulse | None = None) -> Generation:
         """Ask, evaluate, and update master and replicas with step size ``learning_rate``."""
-        return self.update(self.evaluate_generation(task), learning_rate)
+        return self.update(self.evaluate_generation(task, pulse), learning_rate)
 
-    def evaluate_generation(self, task: EvalTask) -> Evaluated:
+    def evaluate_generation(self, task: EvalTask, pulse: Pulse | None = None) -> Evaluated:
         """The first half of :meth:`generation`: ask and evaluate, without updating anything.
 
         Between this and :meth:`update` the master and the replicas still hold the parameters
@@ -182,7 +191,10 @@ class Backend(ABC):
         if self.has_replicas and strategy.fingerprint() != self._synced_fp:
             self.sync(strategy)  # changed outside an update
         ask = strategy.ask()
-        result = self.evaluate(ask, task)
+        if pulse is not None and _takes_pulse(type(self)):
+            result = self.evaluate(ask, task, pulse)
+        else:
+            result = self.evaluate(ask, task)
         return Evaluated(ask, result, time.perf_counter() - t0)
 
     def update(self, evaluated: Evaluated, learning_rate: float) -> Generation:
@@ -209,6 +221,12 @@ class Backend(ABC):
         """Release workers and environments."""
 
 
+@functools.cache
+def _takes_pulse(cls: type[Backend]) -> bool:
+    """Whether ``cls.evaluate`` takes a ``pulse`` (a backend written before pulses gets none)."""
+    return "pulse" in inspect.signature(cls.evaluate).parameters
+
+
 class SerialBackend(Backend):
     """Evaluate the whole population in the calling process with one set of rollouts.
 
@@ -216,7 +234,8 @@ class SerialBackend(Backend):
         strategy: The master strategy.
         setup: How to build the rollouts (ignored when ``rollouts`` is given).
         n_workers: Ignored (one process).
-        rollouts: Any object with ``evaluate(params, task) -> PopulationResult`` and
+        rollouts: Any object with ``evaluate(params, task) -> PopulationResult`` (and a
+            ``pulse`` third argument, which it gets when a callback wants progress) and
             ``close()`` (``ESAlgo`` passes a :class:`~es_bench.algos.rollouts.VecEnvRollouts`
             for an SB3 VecEnv).
     """
@@ -238,9 +257,12 @@ class SerialBackend(Backend):
             rollouts = build_rollouts(setup, np.arange(setup.population_size))
         self.rollouts = rollouts
 
-    def evaluate(self, ask: Ask, task: EvalTask) -> PopulationResult:
-        """Build all candidates and evaluate them in one batch."""
-        return self.rollouts.evaluate(self.strategy.candidates(ask), task)
+    def evaluate(self, ask: Ask, task: EvalTask, pulse: Pulse | None = None) -> PopulationResult:
+        """Build all candidates and evaluate them in one batch (``pulse``: from inside the rollouts)."""
+        params = self.strategy.candidates(ask)
+        if pulse is None:
+            return self.rollouts.evaluate(params, task)
+        return self.rollouts.evaluate(params, task, pulse)
 
     def close(self) -> None:
         """Close the rollouts' environments."""

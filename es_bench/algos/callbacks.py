@@ -16,6 +16,13 @@ steps.
 A callback marked with :func:`per_generation` (or whose class sets
 ``es_bench_per_generation = True``) is instead called once per generation, after the update:
 es_bench's protocol runner evaluates there.
+
+A callback with a method ``es_bench_on_rollout_progress(num_timesteps)`` (see
+:data:`ROLLOUT_PROGRESS_ATTR`) also hears of a generation while it plays: every few seconds
+(:data:`~es_bench.algos.rollouts.PULSE_SECONDS`), with ``num_timesteps`` the steps before the
+generation plus those its episodes have played so far (``model.num_timesteps`` itself does not
+move until the replay). es_bench's protocol runner beats its run's heartbeat there, so that a
+generation longer than the stall timeout is not taken for a hang, and the progress bar moves.
 """
 
 from __future__ import annotations
@@ -37,6 +44,9 @@ from es_bench.errors import bad_value
 
 #: The attribute that makes ``ESAlgo`` call a callback once per generation, after the update.
 PER_GENERATION_ATTR = "es_bench_per_generation"
+
+#: The method ``ESAlgo`` calls, when a callback has it, while a generation plays (module docstring).
+ROLLOUT_PROGRESS_ATTR = "es_bench_on_rollout_progress"
 
 CallbackT = TypeVar("CallbackT", bound=BaseCallback)
 
@@ -104,11 +114,18 @@ class ESProgressBarCallback(ProgressBarCallback):
         self._end = int(self.locals["total_timesteps"])
 
     def _on_step(self) -> bool:
-        now = min(self.model.num_timesteps, self._end)
+        self._advance(self.model.num_timesteps)
+        return True
+
+    def es_bench_on_rollout_progress(self, num_timesteps: int) -> None:
+        """Move the bar while a generation plays (its replay then continues from there)."""
+        self._advance(num_timesteps)
+
+    def _advance(self, num_timesteps: int) -> None:
+        now = min(num_timesteps, self._end)
         if now > self._last:
             self.pbar.update(now - self._last)
             self._last = now
-        return True
 
 
 @dataclass(frozen=True)
@@ -189,6 +206,9 @@ class GenerationCallbacks(CallbackList):
         super().__init__(callbacks)
         self.per_step = [c for c in callbacks if not is_per_generation(c) and not _is_noop(c)]
         self.per_generation = [c for c in callbacks if is_per_generation(c)]
+        self.on_progress = [
+            hook for c in callbacks if callable(hook := getattr(c, ROLLOUT_PROGRESS_ATTR, None))
+        ]
 
     @classmethod
     def build(cls, callback: BaseCallback | None, progress_bar: bool = False) -> GenerationCallbacks:
@@ -231,6 +251,11 @@ class GenerationCallbacks(CallbackList):
                 return False
         return True
 
+    def rollout_progress(self, num_timesteps: int) -> None:
+        """Tell the callbacks that have :data:`ROLLOUT_PROGRESS_ATTR` how far a generation has played."""
+        for hook in self.on_progress:
+            hook(num_timesteps)
+
     def on_generation_end(self, locals_: dict[str, Any]) -> bool:
         """Call the per-generation callbacks once (after the update); ``False`` if one stops training."""
         go_on = True
@@ -257,6 +282,7 @@ def _is_noop(callback: BaseCallback) -> bool:
 __all__ = [
     "NO_INFO",
     "PER_GENERATION_ATTR",
+    "ROLLOUT_PROGRESS_ATTR",
     "ESProgressBarCallback",
     "GenerationCallbacks",
     "StepLayout",

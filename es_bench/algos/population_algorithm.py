@@ -66,7 +66,13 @@ from es_bench.algos.callbacks import ESProgressBarCallback, GenerationCallbacks,
 from es_bench.algos.lanes import VECTORIZATION_MODES, EnvRecipe, recipe_for, refuse_vec_normalize
 from es_bench.algos.load_overrides import check_load_overrides
 from es_bench.algos.policies import CnnPolicy, ESPolicy, MlpPolicy, check_spaces
-from es_bench.algos.rollouts import EvalSettings, EvalTask, NonFiniteObservationError, PopulationResult
+from es_bench.algos.rollouts import (
+    EvalSettings,
+    EvalTask,
+    NonFiniteObservationError,
+    PopulationResult,
+    Pulse,
+)
 from es_bench.algos.strategy import AskTellStrategy
 from es_bench.errors import ConfigError, bad_value
 
@@ -455,7 +461,7 @@ class PopulationAlgorithm(BaseAlgorithm):
             self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
             callback.on_rollout_start()
             rewind = self._rewind_point() if callback.per_step else None
-            pending = self._evaluate_generation(backend)
+            pending = self._evaluate_generation(backend, callback)
             if rewind is not None:
                 try:
                     go_on = self._replay_steps(callback, pending, total_timesteps, iteration)
@@ -519,14 +525,24 @@ class PopulationAlgorithm(BaseAlgorithm):
         elapsed = time.time() - self.start_time / 1e9
         return callbacks.on_env_steps(self, layout, result.returns.ravel(), base, elapsed)
 
-    def _evaluate_generation(self, backend: Backend) -> _Pending:
-        """Draw the episode seeds and have ``backend`` evaluate a generation (nothing updated yet)."""
+    def _evaluate_generation(
+        self, backend: Backend, callbacks: GenerationCallbacks | None = None
+    ) -> _Pending:
+        """Draw the episode seeds and have ``backend`` evaluate a generation (nothing updated yet).
+
+        Callbacks with a rollout-progress hook hear of the generation while it plays
+        (:data:`~es_bench.algos.callbacks.ROLLOUT_PROGRESS_ATTR`).
+        """
         seeds = self._episode_rng.integers(0, _SEED_BOUND, size=int(self.episodes_per_candidate))
         mean = var = None
         if self.normalize_observations:
             mean, var = self.obs_rms.mean.copy(), self.obs_rms.var.copy()
         lr = float(self.lr_schedule(self._current_progress_remaining))
-        evaluated = backend.evaluate_generation(EvalTask(seeds, mean, var))
+        pulse = None
+        if callbacks is not None and callbacks.on_progress:
+            start, progress = int(self.num_timesteps), callbacks.rollout_progress
+            pulse = Pulse(lambda played: progress(start + played))
+        evaluated = backend.evaluate_generation(EvalTask(seeds, mean, var), pulse)
         return _Pending(backend, evaluated, lr, int(self.num_timesteps))
 
     def _finish_generation(self, pending: _Pending) -> PopulationResult:

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from es_bench.algos.backend_base import Backend, WorkerSetup, available_cores, build_rollouts, needs_torch
-from es_bench.algos.rollouts import EvalTask, PopulationResult
+from es_bench.algos.rollouts import EvalTask, PopulationResult, Pulse
 from es_bench.algos.strategy import Ask, AskTellStrategy, SharedNoiseStrategy, TellStats
 from es_bench.errors import EsBenchError, bad_value
 
@@ -180,7 +180,7 @@ def _worker_main(
                 else:
                     es.tell(ask, fitness, noise=shared.slot(slot))
             elif cmd == "evaluate":
-                ask, task, fp, slot = payload
+                ask, task, fp, slot, pulse_seconds = payload
                 if es.fingerprint() != fp:
                     raise EsBenchError(
                         "ES worker replica diverged from the master (internal error); "
@@ -190,7 +190,12 @@ def _worker_main(
                     params = es.candidates(ask, indices)
                 else:
                     params = es.slice_candidates(ask, indices, shared.slot(slot))
-                conn.send(("ok", rollouts.evaluate(params, task)))
+                if pulse_seconds is None:
+                    result = rollouts.evaluate(params, task)
+                else:  # progress messages before the result: the master reads them as they come
+                    pulse = Pulse(lambda steps: conn.send(("pulse", steps)), pulse_seconds)
+                    result = rollouts.evaluate(params, task, pulse)
+                conn.send(("ok", result))
         except BaseException as exc:
             error = exc
             if cmd == "evaluate":
@@ -199,6 +204,17 @@ def _worker_main(
     if rollouts is not None:
         rollouts.close()
     conn.close()
+
+
+def _receive(conn: Any) -> tuple[str, Any]:
+    """The next ``(status, value)`` message of a worker; a dead worker raises a clear error."""
+    try:
+        return conn.recv()
+    except (EOFError, OSError) as exc:
+        raise EsBenchError(
+            "an ES worker process died (see its output above); with the processes "
+            "backend, run scripts from a file, not from stdin"
+        ) from exc
 
 
 def _send_error(conn: Any, exc: BaseException) -> None:
@@ -308,25 +324,31 @@ class ProcessBackend(Backend):
         for conn in self._conns:
             conn.send(msg)
 
-    def evaluate(self, ask: Ask, task: EvalTask) -> PopulationResult:
-        """Ask every worker for its slice and join the results in candidate order."""
+    def evaluate(self, ask: Ask, task: EvalTask, pulse: Pulse | None = None) -> PopulationResult:
+        """Ask every worker for its slice and join the results in candidate order.
+
+        With a ``pulse``, each worker sends its env steps so far at most every
+        ``pulse.every_seconds`` while it plays, and ``pulse`` gets the workers' sum as each such
+        message is read (a hung worker sends none).
+        """
         fp = self.strategy.fingerprint()
         slot = None
         if self._shared is not None and self._shared.fits(self.strategy):
             slot = self._evaluations % 2
         self._evaluations += 1
         self._last = None
+        pulse_seconds = None if pulse is None else pulse.every_seconds
         for conn in self._conns:
-            conn.send(("evaluate", (ask, task, fp, slot)))
+            conn.send(("evaluate", (ask, task, fp, slot, pulse_seconds)))
         parts, failure = [], None
-        for conn in self._conns:
-            try:
-                status, value = conn.recv()
-            except (EOFError, OSError) as exc:
-                raise EsBenchError(
-                    "an ES worker process died (see its output above); with the processes "
-                    "backend, run scripts from a file, not from stdin"
-                ) from exc
+        played = [0] * len(self._conns)  # each worker's env steps so far (from its pulses)
+        for i, conn in enumerate(self._conns):
+            status, value = _receive(conn)
+            while status == "pulse":
+                played[i] = value
+                if pulse is not None:
+                    pulse.report(sum(played))
+                status, value = _receive(conn)
             if status == "ok":
                 parts.append(value)
             elif failure is None:

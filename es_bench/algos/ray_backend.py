@@ -45,7 +45,7 @@ import numpy as np
 from es_bench.algos.backend_base import Backend, WorkerSetup
 from es_bench.algos.ray_pool import ActorPool, ActorSlot
 from es_bench.algos.ray_worker import StaleReplicaError, import_ray
-from es_bench.algos.rollouts import EvalTask, PopulationResult
+from es_bench.algos.rollouts import EvalTask, PopulationResult, Pulse
 from es_bench.algos.strategy import Ask, AskTellStrategy, SharedNoiseStrategy
 from es_bench.errors import EsBenchError, bad_value
 
@@ -285,8 +285,12 @@ class RayBackend(Backend):
                 "the process: try backend='serial' to see the error"
             )
 
-    def evaluate(self, ask: Ask, task: EvalTask) -> PopulationResult:
-        """Evaluate every slice on the actors (re-running the slices of dead actors) and join them."""
+    def evaluate(self, ask: Ask, task: EvalTask, pulse: Pulse | None = None) -> PopulationResult:
+        """Evaluate every slice on the actors (re-running the slices of dead actors) and join them.
+
+        ``pulse`` gets the env steps of the slices returned so far as each slice returns (not
+        from inside a slice: the actors report nothing while they play).
+        """
         fp = self.strategy.fingerprint()
         self._eval_fp = fp
         self._payload, self._payload_bytes = self._by_value_or_ref((ask, task))
@@ -311,7 +315,7 @@ class RayBackend(Backend):
             prefetch = threading.Thread(target=self._prefetch_noise, args=(ask,), daemon=True)
             prefetch.start()
         try:
-            parts = self._gather(pending, fp, state_ref)
+            parts = self._gather(pending, fp, state_ref, pulse)
         finally:
             if prefetch is not None:
                 prefetch.join()
@@ -328,7 +332,7 @@ class RayBackend(Backend):
             pass
 
     def _gather(
-        self, pending: dict[Any, _Pending], fp: int, state_ref: list[Any]
+        self, pending: dict[Any, _Pending], fp: int, state_ref: list[Any], pulse: Pulse | None = None
     ) -> list[PopulationResult | None]:
         """Collect the slices' results, re-running those whose actor died or was stale."""
         ray = self._ray
@@ -360,6 +364,8 @@ class RayBackend(Backend):
             slot.healthy = True
             parts[item.slice_index] = result
             self.comm.last_from_workers += nbytes(result)
+            if pulse is not None and pending:
+                pulse.report(sum(part.env_steps for part in parts if part is not None))
         return parts
 
     def _by_value_or_ref(self, obj: Any) -> tuple[Any, int]:

@@ -19,11 +19,17 @@ candidate and episode; when observation statistics are collected, a NaN or infin
 raises :class:`NonFiniteObservationError` naming the step, the lane, its candidate and episode
 (it would poison the running mean and variance). Float observations are checked once per chunk
 of :class:`ObsMoments`, on sums it computes anyway, so the check costs nothing per step.
+
+While they play, both report their progress through an optional :class:`Pulse` (the env steps
+played so far, at most every :data:`PULSE_SECONDS`): ``ESAlgo`` passes it on to its callbacks,
+so that a generation of many long episodes (Breakout games that run to their step cap) shows
+signs of life before it ends.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -290,6 +296,46 @@ class ObsMoments:
         )
 
 
+#: Least seconds between two progress reports of one evaluation (:class:`Pulse`).
+PULSE_SECONDS = 1.0
+
+#: The rollouts look at the clock once every this many steps (lockstep steps, or VecEnv steps).
+PULSE_CHECK_STEPS = 8
+
+
+class Pulse:
+    """Progress reports from inside an evaluation: the env steps played so far, now and then.
+
+    The rollouts call :meth:`due` every :data:`PULSE_CHECK_STEPS` steps and, when it is true,
+    the pulse itself with the env steps their episodes have played so far in this evaluation
+    (idle lanes' steps not counted). Calls are at least ``every_seconds`` apart.
+
+    Args:
+        report: Receives the env steps played so far (a count that only grows).
+        every_seconds: Least seconds between two reports (default :data:`PULSE_SECONDS`).
+    """
+
+    __slots__ = ("_next", "every_seconds", "report")
+
+    def __init__(self, report: Callable[[int], None], every_seconds: float | None = None) -> None:
+        if every_seconds is None:
+            every_seconds = PULSE_SECONDS
+        if not every_seconds >= 0:
+            raise bad_value("every_seconds", every_seconds, "give a number of seconds >= 0")
+        self.report = report
+        self.every_seconds = float(every_seconds)
+        self._next = time.monotonic() + self.every_seconds
+
+    def due(self) -> bool:
+        """Whether the next report is due."""
+        return time.monotonic() >= self._next
+
+    def __call__(self, env_steps: int) -> None:
+        """Report ``env_steps`` and start the wait for the next report."""
+        self._next = time.monotonic() + self.every_seconds
+        self.report(int(env_steps))
+
+
 class LockstepRollouts:
     """Play ``num_candidates`` candidates x ``E`` episodes on ``num_candidates * E`` lanes in lockstep.
 
@@ -331,8 +377,13 @@ class LockstepRollouts:
         total = num_candidates if total_population is None else total_population
         self.moments_chunk = moments_chunk(total * e, self.obs_shape)
 
-    def evaluate(self, params: np.ndarray, task: EvalTask) -> PopulationResult:
+    def evaluate(self, params: np.ndarray, task: EvalTask, pulse: Pulse | None = None) -> PopulationResult:
         """Run one episode per lane with the candidates ``params`` (``(P, num_params)``).
+
+        Args:
+            params: The candidates' flat parameters.
+            task: The generation's episode seeds and observation statistics.
+            pulse: Receives the env steps played so far while the episodes run (see :class:`Pulse`).
 
         Raises:
             NonFiniteReturnError: If a return is NaN or infinite.
@@ -379,6 +430,8 @@ class LockstepRollouts:
                     break
                 if not active.any():
                     break
+                if pulse is not None and not t % PULSE_CHECK_STEPS and pulse.due():
+                    pulse(int(lengths.sum()))
             if moments is not None:
                 moments.flush()
         except NonFiniteObservationError as exc:
@@ -450,8 +503,8 @@ class VecEnvRollouts:
         self.head = ActionHead(venv.action_space)
         self.obs_shape = tuple(venv.observation_space.shape)
 
-    def evaluate(self, params: np.ndarray, task: EvalTask) -> PopulationResult:
-        """Run the ``P * E`` episodes with the candidates ``params``."""
+    def evaluate(self, params: np.ndarray, task: EvalTask, pulse: Pulse | None = None) -> PopulationResult:
+        """Run the ``P * E`` episodes with the candidates ``params`` (``pulse``: see :class:`Pulse`)."""
         cpu0 = time.process_time()
         st = self.settings
         p, e = self.num_candidates, st.episodes_per_candidate
@@ -475,7 +528,11 @@ class VecEnvRollouts:
         idle = 0
         venv.seed(int(task.episode_seeds[0]))
         obs = venv.reset()
+        t = 0
         while (slot_ep >= 0).any():
+            t += 1
+            if pulse is not None and not t % PULSE_CHECK_STEPS and pulse.due():
+                pulse(int(lengths.sum()))
             busy = slot_ep >= 0
             eps_idx = slot_ep[busy]
             if ep_sum is not None:
@@ -531,6 +588,8 @@ def _vecenv_obs_error(
 
 
 __all__ = [
+    "PULSE_CHECK_STEPS",
+    "PULSE_SECONDS",
     "ActionHead",
     "EvalSettings",
     "EvalTask",
@@ -539,6 +598,7 @@ __all__ = [
     "ObsMoments",
     "ObsNormalizer",
     "PopulationResult",
+    "Pulse",
     "VecEnvRollouts",
     "moments_chunk",
 ]

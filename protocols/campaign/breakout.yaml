@@ -1,5 +1,8 @@
 # Campaign: Breakout on pixels at 2M env steps for every entry, DQN with rl-baselines3-zoo's
-# tuned Atari hyperparameters, 3 seeds. The RAM variant: protocols/campaign/breakout_ram.yaml.
+# tuned Atari hyperparameters, 3 seeds, the game served (FIRE pressed for the agent at the step
+# after each lost life: env kwarg fire_after_life_loss, docs/environments.md; why: the header
+# of protocols/campaign/breakout_ram_served.yaml, whose RAM store first ran without it). The RAM
+# variants: protocols/campaign/breakout_ram_served.yaml (served), breakout_ram.yaml (not).
 #
 # Stores of about 2 h on one core (executor jobs 1): the DQN entries take far longer than 2 h,
 # so run each command in 2-hour sessions, repeating it until it reports every run finished
@@ -27,7 +30,8 @@
 #   SB3's AtariWrapper + 4 stacked frames; the env does the same preprocessing (30 no-op
 #   starts, frame skip 4 with max-pooling, 84x84 gray, FIRE on reset, 4 frames) and DQN gets
 #   zoo's reward clipping (entry env_kwargs), but it has ALE v5's sticky actions (0.25) and no
-#   end-of-life termination (full 5-life games): neither can be switched off or on here.
+#   end-of-life termination (full 5-life games): neither can be switched off or on here. In
+#   place of AtariWrapper's FIRE at each life's reset, the env serves after each lost life.
 # - Budget: 2M env steps (zoo: 10M, the paper: not stated for DQN; ES ran 500 generations,
 #   about 25M steps; protocols/paper/breakout.yaml). Zoo's exploration_fraction 0.1 is copied
 #   and is relative to the budget: epsilon reaches 0.01 after 200k steps (zoo: 1M), 100k after
@@ -40,9 +44,9 @@
 #   10% 3.05, 25% 7.625, 50% 15.25; the trivial (random) policy earns 1.1, so none is at or
 #   below it. Seeds: 3, the fewest at which a Newcombe interval can exclude 0.5 (and then only
 #   when every pair of runs is ordered the same way).
-# - Evaluation: 10 full games, greedy, cut at 10,000 agent steps (a greedy policy that never
-#   presses FIRE after losing a life waits for the env's 27,000-step limit: the "Stalling" note
-#   of protocols/paper/breakout.yaml), on a geometric env-step schedule (~20 evaluations).
+# - Evaluation: 10 full games, greedy, served as in training, cut at 10,000 agent steps (the
+#   cap of protocols/paper/breakout.yaml's "Stalling" note, kept: served games rarely reach
+#   it), on a geometric env-step schedule (~20 evaluations).
 #
 # Cost here (CPU h, one core; measured on the lb-breakout runs, CPU seconds between their
 # evaluations): DQN 1 CPU ms per env step before learning_starts and 16.5 after it (4.6 CPU h
@@ -57,17 +61,12 @@
 # steps, when learning starts.
 name: campaign-breakout
 description: Breakout (pixels), ES vs rl-zoo DQN vs ES->DQN at 2M env steps, 3 seeds.
-env: {id: es_bench/Breakout-v0}
+env: {id: es_bench/Breakout-v0, kwargs: {fire_after_life_loss: true}}   # source: ours (header)
 seeds: [0, 1, 2]
 budget: {timesteps: 2_000_000}
 eval: {first_steps: 50_000, ratio: 1.25, max_gap_steps: 200_000, episodes: 10, deterministic: true, max_episode_steps: 10_000}
 threshold: {definition: paper, fractions: [0.1, 0.25, 0.5]}
-# Stall timeout: ES beats its heartbeat once per generation, and a generation whose candidates
-# never press FIRE plays 250 games to the 10,000-step cap (2.5M env steps, about 2 CPU h here
-# at 2.8 CPU ms per step). With the default 900 s the first generation of es seed 0 was killed
-# as hung twice (2026-12-25, AMD EPYC, 'no progress for 900.7 s after 0 env steps'); 3 h
-# covers such a generation. Not part of any run's id: stores resume unchanged.
-executor: {kind: local, jobs: 1, threads_per_run: 1, stall_timeout_seconds: 10800}
+executor: {kind: local, jobs: 1, threads_per_run: 1}
 
 algorithms:
   dqn_zoo:

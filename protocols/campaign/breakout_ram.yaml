@@ -27,8 +27,12 @@
 # - Env: es_bench/BreakoutRAM-v0 (bytes scaled to [0, 1]; sticky actions, full games).
 # - Budget: 5M env steps, 2.5x the pixel protocol's (RAM DQN costs a twelfth as much per step
 #   as pixel DQN here); zoo's exploration_fraction 0.1 is copied: epsilon reaches 0.01 after
-#   500k steps (es_dqn's DQN phase: after 375k of its 3.75M). ES at 5M is about 100
-#   generations (40-50k steps each while games are as short as random play's; the paper: 500).
+#   500k steps (es_dqn's DQN phase: after 375k of its 3.75M). ES at 5M is 3 generations, not
+#   the ~100 first expected: a candidate that never presses FIRE after losing a life plays on
+#   to the 10,000-step cap, so a generation (250 games) took 1.6M-2.2M env steps (campaign es
+#   seeds 0-2, 2026-12-25); the paper ran 500 generations, scoring ES on one life. A generation
+#   is never cut short, so es_dqn's ES phase is one generation (seed 0's first: 1,922,892
+#   steps, not 1.25M), and its DQN phase about 3.1M steps.
 # - ES phase of es_dqn: ours, a quarter of the budget, as on pixels.
 # - Thresholds: the paper's definition (optimal 30.5 = the human score): 10% 3.05, 25% 7.625,
 #   50% 15.25; none at or below the random policy's 1.1. Seeds: 3, as on pixels.
@@ -47,12 +51,7 @@ seeds: [0, 1, 2]
 budget: {timesteps: 5_000_000}
 eval: {first_steps: 50_000, ratio: 1.25, max_gap_steps: 500_000, episodes: 10, deterministic: true, max_episode_steps: 10_000}
 threshold: {definition: paper, fractions: [0.1, 0.25, 0.5]}
-# Stall timeout: ES beats its heartbeat once per generation, and a generation whose candidates
-# never press FIRE plays up to 250 games to the 10,000-step cap: the campaign's first ES
-# generations took 1.6M-2.2M env steps and up to 862 CPU s (2026-12-25, AMD EPYC), within
-# 40 s of the default 900 s. 3 h covers a generation of 2.5M steps. Not part of any run's id:
-# stores resume unchanged.
-executor: {kind: local, jobs: 1, threads_per_run: 1, stall_timeout_seconds: 10800}
+executor: {kind: local, jobs: 1, threads_per_run: 1}
 
 algorithms:
   dqn_zoo:

@@ -22,6 +22,8 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from support.protocol_helpers import write
 
 from es_bench.algos import ESAlgo
+from es_bench.algos import rollouts as rollouts_module
+from es_bench.algos.backends import SerialBackend, register_backend
 from es_bench.algos.callbacks import StepLayout, per_generation
 from es_bench.errors import ConfigError
 from es_bench.protocols.execution.runner import run_protocol
@@ -80,6 +82,29 @@ class AfterUpdate(BaseCallback):
         return True
 
 
+class DuringRollouts(BaseCallback):
+    """Records the rollout-progress reports of each generation, and where each generation began and ended."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.reports: list[list[int]] = []
+        self.spans: list[tuple[int, int]] = []
+
+    def _on_rollout_start(self) -> None:
+        self._start = self.model.num_timesteps
+        self.reports.append([])
+
+    def _on_rollout_end(self) -> None:
+        self.spans.append((self._start, self.model.num_timesteps))
+
+    def _on_step(self) -> bool:
+        return True
+
+    def es_bench_on_rollout_progress(self, num_timesteps: int) -> None:
+        assert self.model.num_timesteps == self._start  # the count moves only in the replay
+        self.reports[-1].append(num_timesteps)
+
+
 # ---------------------------------------------------------------------- the step layout
 
 
@@ -122,6 +147,35 @@ def test_per_step_calls_add_the_lanes_stepped_and_end_each_generation_where_it_e
         previous, params = end, params_after
     assert len(steps.episodes) == 8 * REF_UPDATES
     assert sum(ep[2] for ep in steps.episodes) == REF_TIMESTEPS
+
+
+@pytest.mark.parametrize("backend", ["serial", "processes"])
+def test_rollout_progress_falls_inside_its_generation_and_changes_nothing(backend, monkeypatch):
+    monkeypatch.setattr(rollouts_module, "PULSE_SECONDS", 0.0)  # a report at every look
+    model, rec = _model(backend), DuringRollouts()
+    model.learn(2000, callback=rec)
+    model.close()
+    assert (model.num_timesteps, model._n_updates, _sha(model)) == REFERENCE
+    assert len(rec.spans) == len(rec.reports) == REF_UPDATES
+    assert sum(map(len, rec.reports)) >= REF_UPDATES
+    for (start, end), reports in zip(rec.spans, rec.reports, strict=True):
+        assert reports == sorted(reports)
+        assert all(start < r < end for r in reports), (start, end, reports)
+
+
+def test_a_backend_written_before_pulses_gets_none_and_trains_the_same(monkeypatch):
+    class OldSerial(SerialBackend):
+        name = "old-serial"
+
+        def evaluate(self, ask, task):  # no pulse parameter
+            return super().evaluate(ask, task)
+
+    register_backend("old-serial", OldSerial)
+    monkeypatch.setattr(rollouts_module, "PULSE_SECONDS", 0.0)
+    model, rec = _model("old-serial"), DuringRollouts()
+    model.learn(2000, callback=rec)
+    assert (model.num_timesteps, model._n_updates, _sha(model)) == REFERENCE
+    assert rec.reports == [[]] * REF_UPDATES
 
 
 def test_serial_and_processes_backends_call_back_identically():
@@ -297,8 +351,11 @@ class FakeBar:
         pass
 
 
+@pytest.mark.parametrize("pulse_seconds", [1.0, 0.0], ids=["default-pulse", "pulse-every-look"])
 @pytest.mark.parametrize("how", ["progress_bar=True", "ProgressBarCallback()"])
-def test_progress_bars_end_at_total_timesteps(how, monkeypatch):
+def test_progress_bars_end_at_total_timesteps(how, pulse_seconds, monkeypatch):
+    """Moved while a generation plays (rollout progress) and by its replay, never past the total."""
+    monkeypatch.setattr(rollouts_module, "PULSE_SECONDS", pulse_seconds)
     monkeypatch.setattr(sb3_callbacks, "tqdm", FakeBar)
     FakeBar.bars = []
     model = _model()

@@ -103,6 +103,33 @@ def test_bit_for_bit_with_processes_backend(ray_cluster, reference, n_workers):
     assert comm.syncs == n_workers  # the replicas never needed the full state again
 
 
+def test_rollout_progress_comes_as_each_slice_returns_and_changes_nothing(ray_cluster, reference):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Progress(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.reports: list[tuple[int, int]] = []  # (num_timesteps at the report, reported)
+
+        def _on_step(self) -> bool:
+            return True
+
+        def es_bench_on_rollout_progress(self, num_timesteps: int) -> None:
+            self.reports.append((self.model.num_timesteps, num_timesteps))
+
+    model, progress = _model("ray", 2), Progress()
+    try:
+        model.learn(STEPS, callback=progress)
+        _assert_identical(reference, _snapshot(model))
+    finally:
+        model.close()
+    # two slices: one report per generation, when the first slice is back, within its generation
+    assert len(progress.reports) == reference["generation"]
+    starts = [before for before, _ in progress.reports] + [reference["num_timesteps"]]
+    for (before, reported), end in zip(progress.reports, starts[1:], strict=True):
+        assert before < reported < end
+
+
 def test_serial_backend_gives_the_same_run(reference):
     model = _model("serial", None)
     try:

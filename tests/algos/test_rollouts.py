@@ -9,16 +9,18 @@ from es_bench.algos.batched import make_forward, spec_from_policy
 from es_bench.algos.lanes import SyncLanes, recipe_for
 from es_bench.algos.policies import MlpPolicy
 from es_bench.algos.rollouts import (
+    PULSE_CHECK_STEPS,
     EvalSettings,
     EvalTask,
     LockstepRollouts,
     ObsMoments,
     ObsNormalizer,
     PopulationResult,
+    Pulse,
     VecEnvRollouts,
     moments_chunk,
 )
-from es_bench.errors import NonFiniteReturnError
+from es_bench.errors import ConfigError, NonFiniteReturnError
 
 
 def make_population(env_id: str, p: int, seed: int = 0, scale: float = 0.5, **policy_kwargs):
@@ -243,3 +245,41 @@ def test_sync_and_async_lanes_agree():
     np.testing.assert_array_equal(a.returns, b.returns)
     np.testing.assert_array_equal(a.lengths, b.lengths)
     assert b.idle_steps == 6 * int(b.lengths.max()) - b.env_steps
+
+
+def _lockstep_cartpole(pol, p: int, settings: EvalSettings):
+    return rollouts("CartPole-v1", pol, p, settings)
+
+
+def _vecenv_cartpole(pol, p: int, settings: EvalSettings):
+    return VecEnvRollouts(make_vec_env("CartPole-v1", n_envs=3, seed=0),
+                          make_forward(spec_from_policy(pol)), settings, p)
+
+
+@pytest.mark.parametrize("build", [_lockstep_cartpole, _vecenv_cartpole], ids=["lockstep", "vecenv"])
+def test_a_pulse_reports_growing_env_steps_and_changes_nothing(build):
+    """Due at every look (0 s): one report every PULSE_CHECK_STEPS steps, each below the total."""
+    pol, params = make_population("CartPole-v1", 4)
+    settings = EvalSettings(episodes_per_candidate=2)
+    task = EvalTask(np.array([3, 4]))
+    plain = build(pol, 4, settings).evaluate(params, task)
+    reports: list[int] = []
+    pulsed = build(pol, 4, settings).evaluate(params, task, Pulse(reports.append, every_seconds=0))
+    np.testing.assert_array_equal(pulsed.returns, plain.returns)
+    np.testing.assert_array_equal(pulsed.lengths, plain.lengths)
+    steps = pulsed.lengths.max() if build is _lockstep_cartpole else None
+    if steps is not None:  # lockstep: a look every PULSE_CHECK_STEPS steps while a lane plays
+        assert len(reports) == (int(steps) - 1) // PULSE_CHECK_STEPS
+    assert len(reports) >= 2
+    assert reports == sorted(reports) and len(set(reports)) == len(reports)
+    assert 0 < reports[0] and reports[-1] < pulsed.env_steps
+
+
+def test_a_pulse_waits_its_seconds_and_refuses_negative_ones():
+    pol, params = make_population("CartPole-v1", 4)
+    reports: list[int] = []
+    ev = rollouts("CartPole-v1", pol, 4, EvalSettings(episodes_per_candidate=2))
+    ev.evaluate(params, EvalTask(np.array([3, 4])), Pulse(reports.append, every_seconds=3600))
+    assert reports == []
+    with pytest.raises(ConfigError, match=r"every_seconds.*-1.*seconds >= 0"):
+        Pulse(reports.append, every_seconds=-1)

@@ -21,6 +21,7 @@ from ale_py.env import AtariEnv
 from es_bench.envs.atari import (
     BREAKOUT_ID,
     BREAKOUT_RAM_ID,
+    FIRE_ACTION,
     MAX_EPISODE_STEPS,
     AlePreprocessing,
     resize_area,
@@ -218,8 +219,9 @@ def test_vector_clip_rewards_keeps_raw_score():
     venv.close()
 
 
+@pytest.mark.parametrize("fire", [False, True], ids=["agent-serves", "fire-after-life-loss"])
 @pytest.mark.parametrize("sticky", [0.0, 0.25])
-def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky):
+def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky, fire):
     """Sub-env i of the vector env seeded s equals the scalar env seeded s + i, step for step.
 
     With no-op starts off (noop_max=0) everything agrees bit for bit, sticky actions, episode
@@ -227,7 +229,8 @@ def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky):
     loop stops before capturing the last frame, so that one final observation differs.
     """
     n, cap, steps, seed = 2, 180, 400, 5  # a rollout with both game overs and truncations
-    kwargs = dict(noop_max=0, repeat_action_probability=sticky, max_episode_steps=cap)
+    kwargs = dict(noop_max=0, repeat_action_probability=sticky, max_episode_steps=cap,
+                  fire_after_life_loss=fire)
     venv = gym.make_vec(BREAKOUT_ID, num_envs=n, **kwargs)
     envs = [gym.make(BREAKOUT_ID, **kwargs) for _ in range(n)]
     vobs, _ = venv.reset(seed=seed)
@@ -236,7 +239,7 @@ def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky):
         obs, _ = env.reset(seed=seed + i)
         np.testing.assert_array_equal(obs, vobs[i])
     actions = np.random.default_rng(seed).integers(0, 4, (steps, n))
-    game_overs = truncations = 0
+    game_overs = truncations = forced = 0
     for t in range(steps):
         vobs, vrew, vterm, vtrunc, vinfo = venv.step(actions[t])
         for i, env in enumerate(envs):
@@ -252,9 +255,54 @@ def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky):
             assert info["episode_frame_number"] == vinfo["episode_frame_number"][i]
             assert info["lives"] == vinfo["lives"][i]
             assert info["raw_score"] == vinfo["raw_score"][i]
+            assert info.get("forced_fire", False) == vinfo.get("forced_fire", np.zeros(n, bool))[i]
+            forced += bool(info.get("forced_fire", False))
             if trunc:  # ALE's last-frame quirk: only the newest frame may differ
                 np.testing.assert_array_equal(obs[:3], vobs[i][:3])
             else:
                 np.testing.assert_array_equal(obs, vobs[i], err_msg=f"step {t}, env {i}")
     assert game_overs >= 1 and truncations >= 1
+    assert (forced > 0) == fire
     venv.close()
+
+
+def _never_fire(env_id: str, fire: bool, cap: int, seed: int = 0, **kwargs) -> tuple[int, bool, list, list]:
+    """Play NOOP at every step; return (steps, terminated, lives per step, forced_fire per step)."""
+    env = gym.make(env_id, fire_after_life_loss=fire, max_episode_steps=cap, **kwargs)
+    _, info = env.reset(seed=seed)
+    assert info["lives"] == 5 and info.get("forced_fire", False) is False
+    lives, forced, t = [], [], 0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        _, _, terminated, truncated, info = env.step(0)
+        lives.append(info["lives"])
+        forced.append(info.get("forced_fire", False))
+        t += 1
+    return t, terminated, lives, forced
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_fire_after_life_loss_serves_for_a_policy_that_never_fires(env_id):
+    """Without it, a NOOP policy waits after its first lost life until the cap; with it, the game ends."""
+    steps, over, lives, forced = _never_fire(env_id, False, cap=2000)
+    assert (steps, over) == (2000, False) and lives[-1] == 4 and not any(forced)
+    for seed in range(3):
+        steps, over, lives, forced = _never_fire(env_id, True, cap=2000, seed=seed)
+        assert over and steps < 400 and lives[-1] == 0, (seed, steps)
+        # FIRE forced exactly at the steps after the 4 lives lost before the last one
+        before = [5, *lives]  # lives before each step
+        after_loss = [t + 1 for t in range(len(lives) - 1) if lives[t] < before[t]]
+        assert [t for t, f in enumerate(forced) if f] == after_loss and len(after_loss) == 4
+
+
+@pytest.mark.parametrize("full", [False, True])
+def test_fire_action_is_fire_in_both_action_sets(full):
+    meanings = gym.make(BREAKOUT_ID, full_action_space=full).unwrapped.get_action_meanings()
+    assert meanings[FIRE_ACTION] == "FIRE"
+
+
+def test_fire_after_life_loss_is_checked():
+    with pytest.raises(ConfigError, match=r"invalid fire_after_life_loss: got 'yes'.*True or False"):
+        gym.make(BREAKOUT_RAM_ID, fire_after_life_loss="yes")
+    with pytest.raises(ConfigError, match=r"invalid fire_after_life_loss: got 1.*True or False"):
+        gym.make_vec(BREAKOUT_ID, num_envs=2, fire_after_life_loss=1)

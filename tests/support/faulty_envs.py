@@ -14,6 +14,10 @@ of this env instance, whatever its episodes:
 * ``kill``: SIGKILL its own process (when ``once_file`` is given: only if that file does not
   exist yet, which it then creates, so a retry succeeds);
 * ``nan``: return an observation whose element 2 is NaN (``inf``: +inf).
+
+``es_bench_test/Slow-v0`` (:class:`SlowEnv`) is not faulty, only slow: every step sleeps
+``delay`` seconds, and every episode lasts ``length`` steps, so that one ES generation takes
+as long as a test needs (longer than a stall timeout, say) while making progress all along.
 """
 
 from __future__ import annotations
@@ -102,5 +106,36 @@ def _first_time(marker: Path) -> bool:
     return True
 
 
+SLOW_ENV_ID = "es_bench_test/Slow-v0"
+
+
+class SlowEnv(gym.Env):
+    """Episodes of exactly ``length`` steps, each step sleeping ``delay`` seconds; reward 1 per step."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self, delay: float = 0.01, length: int = 100, render_mode: str | None = None) -> None:
+        self.delay = delay
+        self.length = length
+        self.render_mode = render_mode
+        self._t = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._t = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        time.sleep(self.delay)
+        self._t += 1
+        return self._obs(), 1.0, self._t >= self.length, False, {}
+
+    def _obs(self) -> np.ndarray:
+        return np.array([self._t / self.length, 0.0], dtype=np.float32)
+
+
 if ENV_ID not in gym.registry:
     gym.register(ENV_ID, entry_point=FaultyCartPole, max_episode_steps=500)
+if SLOW_ENV_ID not in gym.registry:
+    gym.register(SLOW_ENV_ID, entry_point=SlowEnv)

@@ -47,7 +47,12 @@ seeds: [0, 1, 2]
 budget: {timesteps: 5_000_000}
 eval: {first_steps: 50_000, ratio: 1.25, max_gap_steps: 500_000, episodes: 10, deterministic: true, max_episode_steps: 10_000}
 threshold: {definition: paper, fractions: [0.1, 0.25, 0.5]}
-executor: {kind: local, jobs: 1, threads_per_run: 1}
+# Stall timeout: ES beats its heartbeat once per generation, and a generation whose candidates
+# never press FIRE plays up to 250 games to the 10,000-step cap: the campaign's first ES
+# generations took 1.6M-2.2M env steps and up to 862 CPU s (2026-12-25, AMD EPYC), within
+# 40 s of the default 900 s. 3 h covers a generation of 2.5M steps. Not part of any run's id:
+# stores resume unchanged.
+executor: {kind: local, jobs: 1, threads_per_run: 1, stall_timeout_seconds: 10800}
 
 algorithms:
   dqn_zoo:

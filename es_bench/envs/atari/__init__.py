@@ -15,6 +15,9 @@ Wrapper stack of ``gym.make("es_bench/Breakout-v0")``, from the emulator outward
    waits a random number of no-op frames. Adds ``info["raw_reward"]`` and ``info["raw_score"]``,
    and sets ``metadata["render_fps"]`` to 15 (one rendered frame per agent step of 4 frames of
    the 60 Hz Atari; ALE's own 30 would play videos at double speed).
+   Only with ``fire_after_life_loss=True``: :class:`FireAfterLifeLoss`, which presses FIRE
+   for the agent at the step after a lost life (otherwise the game waits for the agent to
+   serve, and a policy that never does plays on to the step cap).
 3. ``gymnasium.wrappers.FrameStackObservation(stack_size=4, padding_type="zero")``: observation
    ``Box(0, 255, (4, 84, 84), uint8)``, channel-first, oldest frame first, zero frames before
    the first one, exactly as ALE's ``AtariVectorEnv`` returns it.
@@ -33,7 +36,9 @@ the same seed its observations, rewards and frame counts equal the scalar env's 
 with no-op starts the number of no-op frames is drawn by different generators (NumPy here,
 C++ ``std::mt19937`` in ALE), so the start states have the same distribution but differ per
 seed; and on a truncation step ALE stops before capturing the step's last frame, so the newest
-stacked frame of that one final observation differs.
+stacked frame of that one final observation differs. ``fire_after_life_loss=True`` adds
+:class:`FireAfterLifeLossVector`, the same rule per sub-env. ``BreakoutRAM-v0`` has no native
+vector entry point: ``gym.make_vec`` steps scalar envs.
 
 ``ale_py`` is imported only when an env is built; without it the factories raise
 :class:`es_bench.errors.MissingDependencyError` with the install command.
@@ -48,10 +53,17 @@ points ``es_bench.envs.atari:make_breakout`` etc. keep working.
 from __future__ import annotations
 
 from es_bench.envs.atari.resize import resize_area
-from es_bench.envs.atari.scalar import AlePreprocessing, ScaledRAM, make_breakout, make_breakout_ram
+from es_bench.envs.atari.scalar import (
+    AlePreprocessing,
+    FireAfterLifeLoss,
+    ScaledRAM,
+    make_breakout,
+    make_breakout_ram,
+)
 from es_bench.envs.atari.settings import (
     BREAKOUT_ID,
     BREAKOUT_RAM_ID,
+    FIRE_ACTION,
     FRAME_SKIP,
     GAME,
     GAME_MAX_SCORE,
@@ -63,11 +75,12 @@ from es_bench.envs.atari.settings import (
     SCREEN_SIZE,
     STACK_SIZE,
 )
-from es_bench.envs.atari.vector import AtariVectorScores, make_breakout_vector
+from es_bench.envs.atari.vector import AtariVectorScores, FireAfterLifeLossVector, make_breakout_vector
 
 __all__ = [
     "BREAKOUT_ID",
     "BREAKOUT_RAM_ID",
+    "FIRE_ACTION",
     "FRAME_SKIP",
     "GAME",
     "GAME_MAX_SCORE",
@@ -80,6 +93,8 @@ __all__ = [
     "STACK_SIZE",
     "AlePreprocessing",
     "AtariVectorScores",
+    "FireAfterLifeLoss",
+    "FireAfterLifeLossVector",
     "ScaledRAM",
     "make_breakout",
     "make_breakout_ram",

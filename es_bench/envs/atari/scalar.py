@@ -17,12 +17,14 @@ from es_bench.envs.atari.resize import resize_area
 from es_bench.envs.atari.settings import (
     BREAKOUT_ID,
     BREAKOUT_RAM_ID,
+    FIRE_ACTION,
     FRAME_SKIP,
     GAME,
     NOOP_MAX,
     REPEAT_ACTION_PROBABILITY,
     SCREEN_SIZE,
     STACK_SIZE,
+    check_bool,
     check_common,
     check_int,
     import_ale_py,
@@ -175,6 +177,48 @@ class AlePreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return resize_area(self._frames[0], self._size)
 
 
+class FireAfterLifeLoss(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Press FIRE, whatever the action, at the agent step after a life is lost (the game goes on).
+
+    After a lost life Breakout waits for FIRE to serve the next ball; a policy that never
+    presses it plays on without a ball until the step cap (a deterministic ES candidate can do
+    that for 10,000 steps). rl-baselines3-zoo's Atari DQN never meets that state: SB3's
+    ``AtariWrapper`` ends its training episodes at each lost life (``EpisodicLifeEnv``) and
+    presses FIRE at the reset that follows (``FireResetEnv``). This wrapper keeps full 5-life
+    episodes and serves for the agent instead: the step after a life loss executes FIRE (4
+    frames; with sticky actions a frame may repeat the previous action, as for any action),
+    ``info["forced_fire"]`` says so, and the other steps are untouched. An algorithm that
+    records its own chosen action (DQN's replay buffer) records that one for the forced step.
+
+    Args:
+        env: An env whose ``info`` has ALE's ``lives`` (:class:`AlePreprocessing`).
+    """
+
+    def __init__(self, env: gym.Env):
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
+        self._fire_action = FIRE_ACTION
+        self._lives = 0
+        self._fire_next = False
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the env; the first step is the agent's own."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._lives, self._fire_next = int(info["lives"]), False
+        return obs, dict(info, forced_fire=False)
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step with ``action``, or with FIRE if the last step lost a life."""
+        forced = self._fire_next
+        obs, reward, terminated, truncated, info = self.env.step(self._fire_action if forced else action)
+        lives = int(info["lives"])
+        self._fire_next = lives < self._lives and not (terminated or truncated)
+        self._lives = lives
+        return obs, reward, terminated, truncated, dict(info, forced_fire=forced)
+
+
 class ScaledRAM(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Scale the 128-byte Atari RAM to ``Box(0, 1, (128,), float32)`` (each byte / 255)."""
 
@@ -199,8 +243,10 @@ def _make(
     full_action_space: bool,
     noop_max: int,
     clip_rewards: bool,
+    fire_after_life_loss: bool,
 ) -> gym.Env:
     check_common(repeat_action_probability, full_action_space, noop_max, clip_rewards)
+    check_bool("fire_after_life_loss", fire_after_life_loss)
     import_ale_py(env_id)
     from ale_py.env import AtariEnv  # optional dependency, imported when an env is built
 
@@ -213,6 +259,8 @@ def _make(
         render_mode=render_mode,  # type: ignore[arg-type]
     )
     env = AlePreprocessing(env, frame_skip=FRAME_SKIP, noop_max=noop_max, fire_reset=True)
+    if fire_after_life_loss:
+        env = FireAfterLifeLoss(env)
     if obs_type == "ram":
         env = ScaledRAM(env)
     else:
@@ -228,6 +276,7 @@ def make_breakout(
     full_action_space: bool = False,
     noop_max: int = NOOP_MAX,
     clip_rewards: bool = False,
+    fire_after_life_loss: bool = False,
 ) -> gym.Env:
     """Build ``es_bench/Breakout-v0`` (the module docstring lists the wrapper stack).
 
@@ -244,6 +293,8 @@ def make_breakout(
         noop_max: Random no-op start bound (0 disables it: then reset is deterministic).
         clip_rewards: Clip each step's reward to [-1, 1] (for algorithms that train on clipped
             rewards, like DQN); ``info["raw_score"]`` stays the unclipped game score.
+        fire_after_life_loss: Serve for the agent: FIRE at the step after a lost life
+            (:class:`FireAfterLifeLoss`; default off, the agent must press it).
 
     Returns:
         The wrapped env (``gym.make`` adds the 27,000-step ``TimeLimit``).
@@ -260,6 +311,7 @@ def make_breakout(
         full_action_space,
         noop_max,
         clip_rewards,
+        fire_after_life_loss,
     )
 
 
@@ -269,6 +321,7 @@ def make_breakout_ram(
     full_action_space: bool = False,
     noop_max: int = NOOP_MAX,
     clip_rewards: bool = False,
+    fire_after_life_loss: bool = False,
 ) -> gym.Env:
     """Build ``es_bench/BreakoutRAM-v0``: :func:`make_breakout`'s game rules, RAM observation.
 
@@ -283,6 +336,7 @@ def make_breakout_ram(
         full_action_space: Use ALE's 18 actions instead of Breakout's 4.
         noop_max: Random no-op start bound (0 disables it).
         clip_rewards: Clip each step's reward to [-1, 1]; ``info["raw_score"]`` is unclipped.
+        fire_after_life_loss: FIRE at the step after a lost life (see :func:`make_breakout`).
 
     Returns:
         The wrapped env (``gym.make`` adds the 27,000-step ``TimeLimit``).
@@ -299,4 +353,5 @@ def make_breakout_ram(
         full_action_space,
         noop_max,
         clip_rewards,
+        fire_after_life_loss,
     )

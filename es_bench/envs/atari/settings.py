@@ -24,6 +24,8 @@ NOOP_MAX = 30
 MAX_EPISODE_STEPS = 27_000  # agent steps; x FRAME_SKIP = 108,000 frames
 REPEAT_ACTION_PROBABILITY = 0.25  # ALE v5 / Machado et al. (2018) sticky actions
 RAM_SIZE = 128
+#: FIRE's index in Breakout's minimal action set (NOOP, FIRE, RIGHT, LEFT) and in ALE's full 18.
+FIRE_ACTION = 1
 
 HUMAN_SCORE = 30.5
 GAME_MAX_SCORE = 864.0  # two walls of 432 points; the game ends after the second

@@ -13,6 +13,7 @@ from gymnasium.vector import VectorEnv, VectorWrapper
 
 from es_bench.envs.atari.settings import (
     BREAKOUT_ID,
+    FIRE_ACTION,
     FRAME_SKIP,
     GAME,
     MAX_EPISODE_STEPS,
@@ -20,6 +21,7 @@ from es_bench.envs.atari.settings import (
     REPEAT_ACTION_PROBABILITY,
     SCREEN_SIZE,
     STACK_SIZE,
+    check_bool,
     check_common,
     check_int,
     import_ale_py,
@@ -74,6 +76,46 @@ class AtariVectorScores(VectorWrapper):
         return obs, out, terminated, truncated, dict(info, raw_reward=raw, raw_score=self._score.copy())
 
 
+class FireAfterLifeLossVector(VectorWrapper):
+    """FIRE at each sub-env's step after a lost life: the vector :class:`.scalar.FireAfterLifeLoss`.
+
+    Sub-env ``i``'s action is replaced by FIRE at the step after it lost a life while its game
+    goes on (not at an autoreset step, whose action ALE ignores); ``info["forced_fire"]`` marks
+    those sub-envs.
+
+    Args:
+        env: A vector env whose ``info`` has ``lives`` per sub-env (:class:`AtariVectorScores`).
+    """
+
+    def __init__(self, env: VectorEnv):
+        super().__init__(env)
+        self._fire_action = FIRE_ACTION
+        self._lives = np.zeros(env.num_envs, dtype=np.int64)
+        self._fire_next = np.zeros(env.num_envs, dtype=bool)
+
+    def reset(
+        self, *, seed: int | list[int] | np.ndarray | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset (all or ``options["reset_mask"]``) sub-envs; their next step is the agent's own."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        mask = (options or {}).get("reset_mask")
+        which = slice(None) if mask is None else mask
+        self._lives[which] = np.asarray(info["lives"])[which]
+        self._fire_next[which] = False
+        return obs, dict(info, forced_fire=np.zeros(self.num_envs, dtype=bool))
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step with ``actions``, FIRE for the sub-envs whose last step lost a life."""
+        forced = self._fire_next
+        actions = np.array(actions, dtype=np.int64)  # a copy: the caller's array is left alone
+        actions[forced] = self._fire_action
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        lives = np.asarray(info["lives"], dtype=np.int64)
+        self._fire_next = (lives < self._lives) & ~np.logical_or(terminated, truncated)
+        self._lives = lives
+        return obs, reward, terminated, truncated, dict(info, forced_fire=forced.copy())
+
+
 def make_breakout_vector(
     num_envs: int = 1,
     *,
@@ -82,6 +124,7 @@ def make_breakout_vector(
     full_action_space: bool = False,
     noop_max: int = NOOP_MAX,
     clip_rewards: bool = False,
+    fire_after_life_loss: bool = False,
     num_threads: int = 0,
     render_mode: str | None = None,
 ) -> VectorEnv:
@@ -103,6 +146,8 @@ def make_breakout_vector(
         full_action_space: Use ALE's 18 actions instead of Breakout's 4.
         noop_max: Random no-op start bound (0 disables it).
         clip_rewards: Clip rewards to [-1, 1]; ``info["raw_score"]`` stays unclipped.
+        fire_after_life_loss: FIRE at each sub-env's step after a lost life
+            (:class:`FireAfterLifeLossVector`).
         num_threads: C++ worker threads (0: one per core).
         render_mode: Must be ``None``: ``AtariVectorEnv`` cannot render.
 
@@ -114,6 +159,7 @@ def make_breakout_vector(
         MissingDependencyError: If ``ale_py`` is not installed.
     """
     check_common(repeat_action_probability, full_action_space, noop_max, clip_rewards)
+    check_bool("fire_after_life_loss", fire_after_life_loss)
     check_int("num_envs", num_envs, 1)
     check_int("max_episode_steps", max_episode_steps, 1)
     check_int("num_threads", num_threads, 0)
@@ -146,4 +192,5 @@ def make_breakout_vector(
         reward_clipping=False,
         use_fire_reset=True,
     )
-    return AtariVectorScores(env, clip_rewards=bool(clip_rewards))
+    scored: VectorEnv = AtariVectorScores(env, clip_rewards=bool(clip_rewards))
+    return FireAfterLifeLossVector(scored) if fire_after_life_loss else scored

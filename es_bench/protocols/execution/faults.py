@@ -3,7 +3,9 @@
 Three guards, set by :class:`FaultSettings`:
 
 * **stall timeout**: a run beats a :class:`Heartbeat` at every callback (each env step of
-  DQN/PPO, each generation of ES), at every step of an evaluation and around each checkpoint.
+  DQN/PPO; for ES, while a generation plays and at its end: see
+  :data:`es_bench.algos.callbacks.ROLLOUT_PROGRESS_ATTR`), at every step of an evaluation and
+  around each checkpoint.
   When it has not beaten for ``stall_timeout_seconds``, its :class:`Watchdog` raises
   :class:`RunTimeout` in the run's thread (a signal, so a hung ``sleep``, socket or pipe read is
   interrupted too), and the run fails with a one-line message naming how long it was stuck and
@@ -39,8 +41,8 @@ from typing import Any
 from es_bench.errors import ConfigError, EsBenchError
 from es_bench.protocols.study import schema
 
-#: A run with no heartbeat for this long has hung (a generation or an evaluation taking longer
-#: is legitimate only on very large populations or envs: raise it for those).
+#: A run with no heartbeat for this long has hung (one env step, one DQN/PPO update or one Ray
+#: slice of an ES generation taking longer is legitimate only on very large models or envs).
 DEFAULT_STALL_TIMEOUT_SECONDS = schema.DEFAULT_STALL_TIMEOUT_SECONDS
 #: Wall-time cap of one attempt (None: none; the run's budget bounds it).
 DEFAULT_RUN_TIMEOUT_SECONDS: float | None = None

@@ -239,6 +239,12 @@ def _make_callback(
             recorder.report(phase.name, steps)
             return True
 
+        def es_bench_on_rollout_progress(self, num_timesteps: int) -> None:
+            # ESAlgo, while a generation plays: a long generation is not a hang (nor a frozen bar).
+            steps = phase.offset + num_timesteps
+            recorder.beat(steps)
+            recorder.report(phase.name, steps)
+
     return ProtocolCallback()
 
 

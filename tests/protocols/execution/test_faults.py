@@ -13,6 +13,7 @@ from support import faulty_envs
 from support.cli_process import finish, start_run
 from support.protocol_helpers import write
 
+from es_bench.algos import rollouts as rollouts_module
 from es_bench.algos.batched import make_forward, spec_from_policy
 from es_bench.algos.lanes import SyncLanes
 from es_bench.algos.policies import MlpPolicy
@@ -106,6 +107,48 @@ def test_a_hang_that_swallows_its_watchdog_is_killed_by_the_master(tmp_path):
         "watchdog; its worker process was killed"
     ) in runs[1].error
     assert runs[1].finished_at - runs[1].started_at < 300  # claim (before imports) to kill, loaded machine
+
+
+SLOW_ES = """\
+name: slow-es
+env: {{id: {env_id}, kwargs: {{delay: 0.01, length: 100}}}}
+seeds: [0]
+budget: {{timesteps: 400}}
+eval: {{every_steps: 1000, episodes: 1}}
+threshold: {{fraction: 0.25, reference: {{random: 0, optimal: 100}}}}
+algorithms:
+  es:
+    algo: ESAlgo
+    hyperparams: {{population_size: 4, episodes_per_candidate: 1, sigma: 0.05, backend: {backend}}}
+    policy_kwargs: {{net_arch: [4]}}
+"""
+
+
+@pytest.mark.parametrize("backend", ["serial", "processes"])
+def test_an_es_generation_longer_than_the_stall_timeout_is_not_a_hang(tmp_path, monkeypatch, backend):
+    """A generation of 400 slow steps (about 4 s), stall timeout 1 s: its rollouts beat the heartbeat."""
+    monkeypatch.setenv("ES_BENCH_STALL_TIMEOUT_SECONDS", "1")
+    monkeypatch.setenv("ES_BENCH_RUN_ATTEMPTS", "1")
+    monkeypatch.setattr(rollouts_module, "PULSE_SECONDS", 0.2)
+    text = SLOW_ES.format(env_id=faulty_envs.SLOW_ENV_ID, backend=backend)
+    out = tmp_path / "run"
+    assert main(["run", str(write(tmp_path, text)), "--out", str(out), "--no-report"]) == 0
+    (run,) = _runs(out).values()
+    assert (run.status, run.attempts, run.error) == ("finished", 1, None)
+    assert run.finished_at - run.started_at > 4.0  # the generation did outlast the timeout
+
+
+def test_an_es_generation_that_does_not_pulse_is_taken_for_a_hang(tmp_path, monkeypatch):
+    """The same run when the rollouts report no progress (pulses an hour apart): killed after 1 s."""
+    monkeypatch.setenv("ES_BENCH_STALL_TIMEOUT_SECONDS", "1")
+    monkeypatch.setenv("ES_BENCH_RUN_ATTEMPTS", "1")
+    monkeypatch.setattr(rollouts_module, "PULSE_SECONDS", 3600.0)
+    text = SLOW_ES.format(env_id=faulty_envs.SLOW_ENV_ID, backend="serial")
+    out = tmp_path / "run"
+    assert main(["run", str(write(tmp_path, text)), "--out", str(out), "--no-report"]) == 1
+    (run,) = _runs(out).values()
+    assert run.status == "failed"
+    assert _first_line(run.error).startswith("RunTimeout: no progress for 1.")
 
 
 def test_the_watchdog_interrupts_a_sleep_and_stops_when_left():
