@@ -104,7 +104,7 @@ claims:
     a: es
     value: 4
     needed_timesteps: 25_000_000
-    note: "protocols/campaign/breakout_ram_served.yaml: 5M env steps (3 seeds), the game served after each lost life; the paper's ~25M would cost about 2.6 CPU h per seed here. Moved 2026-12-25 from campaign/stores/breakout-ram (protocols/campaign/breakout_ram.yaml, the game not served), before any run of the served store: there es made only 3 generations in 5M env steps (1.6M-2.2M each, as candidates that never press FIRE after losing a life play to the 10,000-step cap) and ended at 1.5, 2.2, 1.2 (IQM 1.63 [1.2, 2.2]); the rule read that flat curve as a plateau and graded the row refuted, but 3 updates cannot test a plateau."
+    note: "protocols/campaign/breakout_ram_served.yaml: 5M env steps (3 seeds), the env serving each ball (auto_serve: FIRE at the first 2 steps of each life); the paper's ~25M would cost about 2.6 CPU h per seed here. Moved 2026-12-25 from campaign/stores/breakout-ram (protocols/campaign/breakout_ram.yaml, the game not served), before any run of the served store (a first served version, FIRE at one step after each lost life only, ran 20 minutes and was discarded unfinished, because the reset's FIRE frame, lost to sticky actions a quarter of the time, still left games unserved): there es made only 3 generations in 5M env steps (1.6M-2.2M each, as candidates that never press FIRE after losing a life play to the 10,000-step cap) and ended at 1.5, 2.2, 1.2 (IQM 1.63 [1.2, 2.2]); the rule read that flat curve as a plateau and graded the row refuted, but 3 updates cannot test a plateau."
   - id: breakout-pretraining-no-help
     paper: ES pretraining brings little to no benefit to DQN on Breakout
     test: sooner
@@ -120,7 +120,7 @@ claims:
     a: es_dqn
     b: dqn_zoo
     expect: no_effect
-    note: "protocols/campaign/breakout_ram_served.yaml: 1.25M ES steps (charged) then rl-zoo's Atari DQN on an MLP, to 5M env steps in all, exact transfer, 3 seeds, the game served after each lost life; about 12 CPU h for the store. The affordable place to test the pretraining claim on Breakout. Moved 2026-12-25 from campaign/stores/breakout-ram (the game not served), where es_dqn's ES phase would have been a single generation of about 1.9M env steps; no DQN run of either store had finished."
+    note: "protocols/campaign/breakout_ram_served.yaml: 1.25M ES steps (charged) then rl-zoo's Atari DQN on an MLP, to 5M env steps in all, exact transfer, 3 seeds, the env serving each ball (auto_serve); about 12 CPU h for the store. The affordable place to test the pretraining claim on Breakout. Moved 2026-12-25 from campaign/stores/breakout-ram (the game not served), where es_dqn's ES phase would have been a single generation of about 1.9M env steps; no DQN run of either store had finished."
   - id: halfcheetah-ppo-sooner
     paper: PPO reaches the threshold about 20x faster than ES on HalfCheetah
     test: sooner

@@ -18,7 +18,7 @@ A callback marked with :func:`per_generation` (or whose class sets
 es_bench's protocol runner evaluates there.
 
 A callback with a method ``es_bench_on_rollout_progress(num_timesteps)`` (see
-:data:`ROLLOUT_PROGRESS_ATTR`) also hears of a generation while it plays: every few seconds
+:data:`ROLLOUT_PROGRESS_ATTR`) also hears of a generation while it plays: about once a second
 (:data:`~es_bench.algos.rollouts.PULSE_SECONDS`), with ``num_timesteps`` the steps before the
 generation plus those its episodes have played so far (``model.num_timesteps`` itself does not
 move until the replay). es_bench's protocol runner beats its run's heartbeat there, so that a

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import mmap
 import multiprocessing as mp
+import multiprocessing.connection as mp_connection
 import os
 import sys
 import tempfile
@@ -217,6 +218,32 @@ def _receive(conn: Any) -> tuple[str, Any]:
         ) from exc
 
 
+def _gather(conns: list[Any], pulse: Pulse | None) -> list[tuple[str, Any]]:
+    """Each worker's ``(status, value)`` answer to an evaluate, in worker order.
+
+    Reads whichever worker has a message (``multiprocessing.connection.wait``), so that every
+    worker's progress messages are drained as they come: a worker whose pipe filled up while
+    the master waited on another would block in ``send`` and stop playing. ``pulse`` gets the
+    sum of the workers' latest counts at each progress message.
+    """
+    index = {id(conn): i for i, conn in enumerate(conns)}
+    answers: list[tuple[str, Any] | None] = [None] * len(conns)
+    played = [0] * len(conns)  # each worker's env steps so far (from its pulses)
+    waiting = list(conns)
+    while waiting:
+        for conn in mp_connection.wait(waiting):
+            i = index[id(conn)]
+            status, value = _receive(conn)
+            if status == "pulse":
+                played[i] = value
+                if pulse is not None:
+                    pulse.report(sum(played))
+                continue
+            answers[i] = (status, value)
+            waiting.remove(conn)
+    return answers  # type: ignore[return-value]
+
+
 def _send_error(conn: Any, exc: BaseException) -> None:
     """Send an exception (or, if it cannot be pickled, its text) back to the master."""
     tb = traceback.format_exc()
@@ -341,14 +368,7 @@ class ProcessBackend(Backend):
         for conn in self._conns:
             conn.send(("evaluate", (ask, task, fp, slot, pulse_seconds)))
         parts, failure = [], None
-        played = [0] * len(self._conns)  # each worker's env steps so far (from its pulses)
-        for i, conn in enumerate(self._conns):
-            status, value = _receive(conn)
-            while status == "pulse":
-                played[i] = value
-                if pulse is not None:
-                    pulse.report(sum(played))
-                status, value = _receive(conn)
+        for status, value in _gather(self._conns, pulse):
             if status == "ok":
                 parts.append(value)
             elif failure is None:

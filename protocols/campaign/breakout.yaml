@@ -1,7 +1,7 @@
 # Campaign: Breakout on pixels at 2M env steps for every entry, DQN with rl-baselines3-zoo's
-# tuned Atari hyperparameters, 3 seeds, the game served (FIRE pressed for the agent at the step
-# after each lost life: env kwarg fire_after_life_loss, docs/environments.md; why: the header
-# of protocols/campaign/breakout_ram_served.yaml, whose RAM store first ran without it). The RAM
+# tuned Atari hyperparameters, 3 seeds, the game served (FIRE pressed for the agent at its
+# first 2 steps of each life: env kwarg auto_serve, docs/environments.md; why: the header of
+# protocols/campaign/breakout_ram_served.yaml, whose RAM store first ran without it). The RAM
 # variants: protocols/campaign/breakout_ram_served.yaml (served), breakout_ram.yaml (not).
 #
 # Stores of about 2 h on one core (executor jobs 1): the DQN entries take far longer than 2 h,
@@ -31,7 +31,7 @@
 #   starts, frame skip 4 with max-pooling, 84x84 gray, FIRE on reset, 4 frames) and DQN gets
 #   zoo's reward clipping (entry env_kwargs), but it has ALE v5's sticky actions (0.25) and no
 #   end-of-life termination (full 5-life games): neither can be switched off or on here. In
-#   place of AtariWrapper's FIRE at each life's reset, the env serves after each lost life.
+#   place of AtariWrapper's FIRE at each life's reset, the env serves each ball (auto_serve).
 # - Budget: 2M env steps (zoo: 10M, the paper: not stated for DQN; ES ran 500 generations,
 #   about 25M steps; protocols/paper/breakout.yaml). Zoo's exploration_fraction 0.1 is copied
 #   and is relative to the budget: epsilon reaches 0.01 after 200k steps (zoo: 1M), 100k after
@@ -61,7 +61,7 @@
 # steps, when learning starts.
 name: campaign-breakout
 description: Breakout (pixels), ES vs rl-zoo DQN vs ES->DQN at 2M env steps, 3 seeds.
-env: {id: es_bench/Breakout-v0, kwargs: {fire_after_life_loss: true}}   # source: ours (header)
+env: {id: es_bench/Breakout-v0, kwargs: {auto_serve: true}}   # source: ours (header)
 seeds: [0, 1, 2]
 budget: {timesteps: 2_000_000}
 eval: {first_steps: 50_000, ratio: 1.25, max_gap_steps: 200_000, episodes: 10, deterministic: true, max_episode_steps: 10_000}

@@ -1,20 +1,21 @@
 # Campaign: Breakout on the 128-byte RAM at 5M env steps, the game served for every entry
-# (FIRE pressed for the agent at the step after each lost life), rl-baselines3-zoo's tuned
+# (FIRE pressed for the agent at its first 2 steps of each life), rl-baselines3-zoo's tuned
 # Atari DQN values on the paper's 256x256 MLP, 3 seeds. Everything else is
 # protocols/campaign/breakout_ram.yaml, entry for entry and value for value; its header
 # states the sources and the choices.
 #
 # Why served: in protocols/campaign/breakout_ram.yaml (store campaign/stores/breakout-ram) a
-# full game waits after each lost life until the agent presses FIRE. ES candidates that never
-# press it played on to the 10,000-step cap, so each ES generation (250 games) took 1.6M-2.2M
+# full game waits after each lost life until the agent presses FIRE, and the reset's single
+# FIRE frame is lost to sticky actions a quarter of the time. ES candidates that never press
+# it played on to the 10,000-step cap, so each ES generation (250 games) took 1.6M-2.2M
 # env steps and ES made 3 updates in 5M steps (final returns 1.5, 2.2, 1.2; the paper ran 500
 # generations, scoring ES on one life), and es_dqn's ES phase was a single generation. Zoo's
 # DQN never meets that wait: SB3's AtariWrapper ends its training episodes at each lost life
 # and presses FIRE at the reset after it. Here episodes stay full 5-life games, for training
-# and evaluation alike, and the env serves (es_bench/BreakoutRAM-v0 with
-# fire_after_life_loss: true, docs/environments.md): a policy that never presses FIRE loses its
-# lives in a few hundred steps. DQN's replay buffer stores the action it chose for a forced
-# step (one transition per lost life). The thresholds and the cap are unchanged.
+# and evaluation alike, and the env serves (es_bench/BreakoutRAM-v0 with auto_serve: true,
+# docs/environments.md): a policy that never presses FIRE loses its lives in a few hundred
+# steps. DQN's replay buffer stores the action it chose for a forced step (two transitions per
+# life). The thresholds and the cap are unchanged.
 #
 # Stores of about 2 h on one core (executor jobs 1), repeated until every run is finished (an
 # interrupted run resumes from its last checkpoint):
@@ -26,8 +27,8 @@
 # step before learning_starts and 1.4 after it, ES about 0.10-0.11 per 1M steps. Per run:
 # dqn_zoo 1.9, es 0.55, es_dqn 1.55; about 12 CPU h for the store, plus evaluation.
 name: campaign-breakout-ram-served
-description: Breakout (RAM, FIRE served after each lost life), ES vs rl-zoo DQN (MLP 256x256) vs ES->DQN at 5M env steps, 3 seeds.
-env: {id: es_bench/BreakoutRAM-v0, kwargs: {fire_after_life_loss: true}}   # source: ours (header)
+description: Breakout (RAM, the env serves each ball), ES vs rl-zoo DQN (MLP 256x256) vs ES->DQN at 5M env steps, 3 seeds.
+env: {id: es_bench/BreakoutRAM-v0, kwargs: {auto_serve: true}}   # source: ours (header)
 seeds: [0, 1, 2]
 budget: {timesteps: 5_000_000}
 eval: {first_steps: 50_000, ratio: 1.25, max_gap_steps: 500_000, episodes: 10, deterministic: true, max_episode_steps: 10_000}

@@ -202,3 +202,39 @@ def test_cnn_policy_serial_and_processes_agree_bit_for_bit(env_id, population, w
         assert serial.num_timesteps == procs.num_timesteps
     finally:
         procs.close()
+
+
+def test_the_processes_master_drains_every_workers_progress_while_it_waits():
+    """Worker 1's pulses are read while worker 0 has not answered (sequential reads would block)."""
+    import multiprocessing as mp
+    import threading
+
+    from es_bench.algos.process_backend import _gather
+    from es_bench.algos.rollouts import Pulse
+
+    (m0, w0), (m1, w1) = mp.Pipe(), mp.Pipe()
+    seen: list[int] = []
+    saw_worker_1 = threading.Event()
+
+    def report(total: int) -> None:
+        seen.append(total)
+        if total >= 30:
+            saw_worker_1.set()
+
+    in_time: list[bool] = []
+
+    def worker_0() -> None:  # answers only once worker 1's progress has been read (or after 10 s)
+        in_time.append(saw_worker_1.wait(10))
+        w0.send(("pulse", 5))
+        w0.send(("ok", "slice 0"))
+
+    for steps in (10, 20, 30):
+        w1.send(("pulse", steps))
+    w1.send(("ok", "slice 1"))
+    thread = threading.Thread(target=worker_0)
+    thread.start()
+    answers = _gather([m0, m1], Pulse(report))
+    thread.join()
+    assert in_time == [True]  # worker 1 was heard before worker 0 answered
+    assert answers == [("ok", "slice 0"), ("ok", "slice 1")]
+    assert seen == [10, 20, 30, 35]  # the sum of each worker's latest count

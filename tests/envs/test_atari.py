@@ -23,6 +23,7 @@ from es_bench.envs.atari import (
     BREAKOUT_RAM_ID,
     FIRE_ACTION,
     MAX_EPISODE_STEPS,
+    SERVE_STEPS,
     AlePreprocessing,
     resize_area,
 )
@@ -219,7 +220,7 @@ def test_vector_clip_rewards_keeps_raw_score():
     venv.close()
 
 
-@pytest.mark.parametrize("fire", [False, True], ids=["agent-serves", "fire-after-life-loss"])
+@pytest.mark.parametrize("fire", [False, True], ids=["agent-serves", "auto-serve"])
 @pytest.mark.parametrize("sticky", [0.0, 0.25])
 def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky, fire):
     """Sub-env i of the vector env seeded s equals the scalar env seeded s + i, step for step.
@@ -230,7 +231,7 @@ def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky, fire):
     """
     n, cap, steps, seed = 2, 180, 400, 5  # a rollout with both game overs and truncations
     kwargs = dict(noop_max=0, repeat_action_probability=sticky, max_episode_steps=cap,
-                  fire_after_life_loss=fire)
+                  auto_serve=fire)
     venv = gym.make_vec(BREAKOUT_ID, num_envs=n, **kwargs)
     envs = [gym.make(BREAKOUT_ID, **kwargs) for _ in range(n)]
     vobs, _ = venv.reset(seed=seed)
@@ -266,9 +267,9 @@ def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky, fire):
     venv.close()
 
 
-def _never_fire(env_id: str, fire: bool, cap: int, seed: int = 0, **kwargs) -> tuple[int, bool, list, list]:
+def _never_fire(env_id: str, serve: bool, cap: int, seed: int = 0, **kwargs) -> tuple[int, bool, list, list]:
     """Play NOOP at every step; return (steps, terminated, lives per step, forced_fire per step)."""
-    env = gym.make(env_id, fire_after_life_loss=fire, max_episode_steps=cap, **kwargs)
+    env = gym.make(env_id, auto_serve=serve, max_episode_steps=cap, **kwargs)
     _, info = env.reset(seed=seed)
     assert info["lives"] == 5 and info.get("forced_fire", False) is False
     lives, forced, t = [], [], 0
@@ -282,17 +283,37 @@ def _never_fire(env_id: str, fire: bool, cap: int, seed: int = 0, **kwargs) -> t
 
 
 @pytest.mark.parametrize("env_id", IDS)
-def test_fire_after_life_loss_serves_for_a_policy_that_never_fires(env_id):
-    """Without it, a NOOP policy waits after its first lost life until the cap; with it, the game ends."""
-    steps, over, lives, forced = _never_fire(env_id, False, cap=2000)
-    assert (steps, over) == (2000, False) and lives[-1] == 4 and not any(forced)
-    for seed in range(3):
+def test_auto_serve_serves_for_a_policy_that_never_fires(env_id):
+    """Without it a NOOP policy waits for the cap; with it every game ends, FIRE forced as a life starts."""
+    stalled = 0
+    for seed in range(12):
+        steps, over, lives, forced = _never_fire(env_id, False, cap=600, seed=seed)
+        assert not any(forced)
+        stalled += not over
+        # served: FIRE at the first SERVE_STEPS steps and at the SERVE_STEPS after each of the 4
+        # lives lost before the last one; the game ends in a few hundred steps
         steps, over, lives, forced = _never_fire(env_id, True, cap=2000, seed=seed)
         assert over and steps < 400 and lives[-1] == 0, (seed, steps)
-        # FIRE forced exactly at the steps after the 4 lives lost before the last one
         before = [5, *lives]  # lives before each step
-        after_loss = [t + 1 for t in range(len(lives) - 1) if lives[t] < before[t]]
-        assert [t for t, f in enumerate(forced) if f] == after_loss and len(after_loss) == 4
+        starts = [0] + [t + 1 for t in range(len(lives) - 1) if lives[t] < before[t]]
+        expected = [t + k for t in starts for k in range(SERVE_STEPS)]
+        assert [t for t, f in enumerate(forced) if f] == expected and len(starts) == 5
+    assert stalled == 12  # the reset's FIRE frame alone serves, at best, the first life
+
+
+def test_the_resets_fire_frame_is_lost_to_sticky_actions_a_quarter_of_the_time():
+    """Why auto_serve presses FIRE at the start too: with sticky actions the reset's FIRE may not serve."""
+    unserved = 0
+    for seed in range(40):
+        env = gym.make(BREAKOUT_RAM_ID, max_episode_steps=300)
+        env.reset(seed=seed)
+        lives = [env.step(3)[4]["lives"] for _ in range(300)]  # always LEFT: a served ball is lost
+        unserved += lives[-1] == 5
+    assert 4 <= unserved <= 20  # 40 x 0.25 = 10 expected
+    env = gym.make(BREAKOUT_RAM_ID, max_episode_steps=300, repeat_action_probability=0.0)
+    for seed in range(10):
+        env.reset(seed=seed)
+        assert [env.step(3)[4]["lives"] for _ in range(300)][-1] < 5
 
 
 @pytest.mark.parametrize("full", [False, True])
@@ -301,8 +322,8 @@ def test_fire_action_is_fire_in_both_action_sets(full):
     assert meanings[FIRE_ACTION] == "FIRE"
 
 
-def test_fire_after_life_loss_is_checked():
-    with pytest.raises(ConfigError, match=r"invalid fire_after_life_loss: got 'yes'.*True or False"):
-        gym.make(BREAKOUT_RAM_ID, fire_after_life_loss="yes")
-    with pytest.raises(ConfigError, match=r"invalid fire_after_life_loss: got 1.*True or False"):
-        gym.make_vec(BREAKOUT_ID, num_envs=2, fire_after_life_loss=1)
+def test_auto_serve_is_checked():
+    with pytest.raises(ConfigError, match=r"invalid auto_serve: got 'yes'.*True or False"):
+        gym.make(BREAKOUT_RAM_ID, auto_serve="yes")
+    with pytest.raises(ConfigError, match=r"invalid auto_serve: got 1.*True or False"):
+        gym.make_vec(BREAKOUT_ID, num_envs=2, auto_serve=1)

@@ -23,6 +23,7 @@ from es_bench.envs.atari.settings import (
     NOOP_MAX,
     REPEAT_ACTION_PROBABILITY,
     SCREEN_SIZE,
+    SERVE_STEPS,
     STACK_SIZE,
     check_bool,
     check_common,
@@ -177,18 +178,23 @@ class AlePreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return resize_area(self._frames[0], self._size)
 
 
-class FireAfterLifeLoss(gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """Press FIRE, whatever the action, at the agent step after a life is lost (the game goes on).
+class AutoServe(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Press FIRE for the agent at its first :data:`SERVE_STEPS` steps of each life (serves the ball).
 
-    After a lost life Breakout waits for FIRE to serve the next ball; a policy that never
-    presses it plays on without a ball until the step cap (a deterministic ES candidate can do
-    that for 10,000 steps). rl-baselines3-zoo's Atari DQN never meets that state: SB3's
-    ``AtariWrapper`` ends its training episodes at each lost life (``EpisodicLifeEnv``) and
-    presses FIRE at the reset that follows (``FireResetEnv``). This wrapper keeps full 5-life
-    episodes and serves for the agent instead: the step after a life loss executes FIRE (4
-    frames; with sticky actions a frame may repeat the previous action, as for any action),
-    ``info["forced_fire"]`` says so, and the other steps are untouched. An algorithm that
-    records its own chosen action (DQN's replay buffer) records that one for the forced step.
+    Breakout waits for FIRE to serve the ball, at the start of the game and after each lost
+    life. The reset's single FIRE frame (:class:`AlePreprocessing`, as ALE's vector env) is lost
+    to sticky actions with probability 0.25 (the emulator repeats the previous NOOP), and after
+    a lost life nothing serves: a policy that never presses FIRE then plays on without a ball
+    until the step cap (a deterministic ES candidate can do that for 10,000 steps).
+    rl-baselines3-zoo's Atari DQN never meets that state: SB3's ``AtariWrapper`` ends its
+    training episodes at each lost life (``EpisodicLifeEnv``) and steps FIRE at the reset that
+    follows (``FireResetEnv``). This wrapper keeps full 5-life episodes and serves for the agent
+    instead: the first :data:`SERVE_STEPS` (2) agent steps after a reset and after each lost life
+    (the game going on) execute FIRE, whatever the action (8 frames: sticky actions keep all of
+    them from FIRE with probability 0.25**8, about 1.5e-5), and ``info["forced_fire"]`` says so.
+    FIRE does nothing once the ball is in play, and the ball needs far more than 8 frames to
+    reach the paddle. An algorithm that records its own chosen action (DQN's replay buffer)
+    records that one for a forced step.
 
     Args:
         env: An env whose ``info`` has ALE's ``lives`` (:class:`AlePreprocessing`).
@@ -197,24 +203,26 @@ class FireAfterLifeLoss(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env):
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.Wrapper.__init__(self, env)
-        self._fire_action = FIRE_ACTION
         self._lives = 0
-        self._fire_next = False
+        self._fire_left = 0
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset the env; the first step is the agent's own."""
+        """Reset the env; its next :data:`SERVE_STEPS` steps press FIRE."""
         obs, info = self.env.reset(seed=seed, options=options)
-        self._lives, self._fire_next = int(info["lives"]), False
+        self._lives, self._fire_left = int(info["lives"]), SERVE_STEPS
         return obs, dict(info, forced_fire=False)
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step with ``action``, or with FIRE if the last step lost a life."""
-        forced = self._fire_next
-        obs, reward, terminated, truncated, info = self.env.step(self._fire_action if forced else action)
+        """Step with ``action``, or with FIRE in the first steps of a life."""
+        forced = self._fire_left > 0
+        if forced:
+            self._fire_left -= 1
+        obs, reward, terminated, truncated, info = self.env.step(FIRE_ACTION if forced else action)
         lives = int(info["lives"])
-        self._fire_next = lives < self._lives and not (terminated or truncated)
+        if lives < self._lives and not (terminated or truncated):
+            self._fire_left = SERVE_STEPS
         self._lives = lives
         return obs, reward, terminated, truncated, dict(info, forced_fire=forced)
 
@@ -243,10 +251,10 @@ def _make(
     full_action_space: bool,
     noop_max: int,
     clip_rewards: bool,
-    fire_after_life_loss: bool,
+    auto_serve: bool,
 ) -> gym.Env:
     check_common(repeat_action_probability, full_action_space, noop_max, clip_rewards)
-    check_bool("fire_after_life_loss", fire_after_life_loss)
+    check_bool("auto_serve", auto_serve)
     import_ale_py(env_id)
     from ale_py.env import AtariEnv  # optional dependency, imported when an env is built
 
@@ -259,8 +267,8 @@ def _make(
         render_mode=render_mode,  # type: ignore[arg-type]
     )
     env = AlePreprocessing(env, frame_skip=FRAME_SKIP, noop_max=noop_max, fire_reset=True)
-    if fire_after_life_loss:
-        env = FireAfterLifeLoss(env)
+    if auto_serve:
+        env = AutoServe(env)
     if obs_type == "ram":
         env = ScaledRAM(env)
     else:
@@ -276,7 +284,7 @@ def make_breakout(
     full_action_space: bool = False,
     noop_max: int = NOOP_MAX,
     clip_rewards: bool = False,
-    fire_after_life_loss: bool = False,
+    auto_serve: bool = False,
 ) -> gym.Env:
     """Build ``es_bench/Breakout-v0`` (the module docstring lists the wrapper stack).
 
@@ -293,8 +301,8 @@ def make_breakout(
         noop_max: Random no-op start bound (0 disables it: then reset is deterministic).
         clip_rewards: Clip each step's reward to [-1, 1] (for algorithms that train on clipped
             rewards, like DQN); ``info["raw_score"]`` stays the unclipped game score.
-        fire_after_life_loss: Serve for the agent: FIRE at the step after a lost life
-            (:class:`FireAfterLifeLoss`; default off, the agent must press it).
+        auto_serve: Serve for the agent: FIRE at its first 2 steps after the reset and after
+            each lost life (:class:`AutoServe`; default off: the agent must serve).
 
     Returns:
         The wrapped env (``gym.make`` adds the 27,000-step ``TimeLimit``).
@@ -311,7 +319,7 @@ def make_breakout(
         full_action_space,
         noop_max,
         clip_rewards,
-        fire_after_life_loss,
+        auto_serve,
     )
 
 
@@ -321,7 +329,7 @@ def make_breakout_ram(
     full_action_space: bool = False,
     noop_max: int = NOOP_MAX,
     clip_rewards: bool = False,
-    fire_after_life_loss: bool = False,
+    auto_serve: bool = False,
 ) -> gym.Env:
     """Build ``es_bench/BreakoutRAM-v0``: :func:`make_breakout`'s game rules, RAM observation.
 
@@ -336,7 +344,7 @@ def make_breakout_ram(
         full_action_space: Use ALE's 18 actions instead of Breakout's 4.
         noop_max: Random no-op start bound (0 disables it).
         clip_rewards: Clip each step's reward to [-1, 1]; ``info["raw_score"]`` is unclipped.
-        fire_after_life_loss: FIRE at the step after a lost life (see :func:`make_breakout`).
+        auto_serve: Serve for the agent (:class:`AutoServe`, see :func:`make_breakout`).
 
     Returns:
         The wrapped env (``gym.make`` adds the 27,000-step ``TimeLimit``).
@@ -353,5 +361,5 @@ def make_breakout_ram(
         full_action_space,
         noop_max,
         clip_rewards,
-        fire_after_life_loss,
+        auto_serve,
     )

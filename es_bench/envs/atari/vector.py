@@ -20,6 +20,7 @@ from es_bench.envs.atari.settings import (
     NOOP_MAX,
     REPEAT_ACTION_PROBABILITY,
     SCREEN_SIZE,
+    SERVE_STEPS,
     STACK_SIZE,
     check_bool,
     check_common,
@@ -76,44 +77,52 @@ class AtariVectorScores(VectorWrapper):
         return obs, out, terminated, truncated, dict(info, raw_reward=raw, raw_score=self._score.copy())
 
 
-class FireAfterLifeLossVector(VectorWrapper):
-    """FIRE at each sub-env's step after a lost life: the vector :class:`.scalar.FireAfterLifeLoss`.
+class AutoServeVector(VectorWrapper):
+    """Serve for the agent in each sub-env: the vector :class:`.scalar.AutoServe`.
 
-    Sub-env ``i``'s action is replaced by FIRE at the step after it lost a life while its game
-    goes on (not at an autoreset step, whose action ALE ignores); ``info["forced_fire"]`` marks
+    Sub-env ``i``'s action is replaced by FIRE at its first :data:`SERVE_STEPS` steps after a
+    reset, after an autoreset (the autoreset step itself, whose action ALE ignores, not
+    counted) and after each lost life while its game goes on; ``info["forced_fire"]`` marks
     those sub-envs.
 
     Args:
-        env: A vector env whose ``info`` has ``lives`` per sub-env (:class:`AtariVectorScores`).
+        env: A vector env whose ``info`` has ``lives`` per sub-env (:class:`AtariVectorScores`),
+            with ``NEXT_STEP`` autoreset.
     """
 
     def __init__(self, env: VectorEnv):
         super().__init__(env)
-        self._fire_action = FIRE_ACTION
-        self._lives = np.zeros(env.num_envs, dtype=np.int64)
-        self._fire_next = np.zeros(env.num_envs, dtype=bool)
+        n = env.num_envs
+        self._lives = np.zeros(n, dtype=np.int64)
+        self._fire_left = np.zeros(n, dtype=np.int64)
+        self._ended = np.zeros(n, dtype=bool)  # the next step is the sub-env's autoreset
 
     def reset(
         self, *, seed: int | list[int] | np.ndarray | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset (all or ``options["reset_mask"]``) sub-envs; their next step is the agent's own."""
+        """Reset (all or ``options["reset_mask"]``) sub-envs; their next steps press FIRE."""
         obs, info = self.env.reset(seed=seed, options=options)
         mask = (options or {}).get("reset_mask")
         which = slice(None) if mask is None else mask
         self._lives[which] = np.asarray(info["lives"])[which]
-        self._fire_next[which] = False
+        self._fire_left[which] = SERVE_STEPS
+        self._ended[which] = False
         return obs, dict(info, forced_fire=np.zeros(self.num_envs, dtype=bool))
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step with ``actions``, FIRE for the sub-envs whose last step lost a life."""
-        forced = self._fire_next
+        """Step with ``actions``, FIRE for the sub-envs in the first steps of a life."""
+        autoreset = self._ended
+        forced = (self._fire_left > 0) & ~autoreset
         actions = np.array(actions, dtype=np.int64)  # a copy: the caller's array is left alone
-        actions[forced] = self._fire_action
+        actions[forced] = FIRE_ACTION
+        self._fire_left[forced] -= 1
         obs, reward, terminated, truncated, info = self.env.step(actions)
         lives = np.asarray(info["lives"], dtype=np.int64)
-        self._fire_next = (lives < self._lives) & ~np.logical_or(terminated, truncated)
+        self._ended = np.logical_or(terminated, truncated)
+        lost = (lives < self._lives) & ~self._ended & ~autoreset
+        self._fire_left[autoreset | lost] = SERVE_STEPS
         self._lives = lives
-        return obs, reward, terminated, truncated, dict(info, forced_fire=forced.copy())
+        return obs, reward, terminated, truncated, dict(info, forced_fire=forced)
 
 
 def make_breakout_vector(
@@ -124,7 +133,7 @@ def make_breakout_vector(
     full_action_space: bool = False,
     noop_max: int = NOOP_MAX,
     clip_rewards: bool = False,
-    fire_after_life_loss: bool = False,
+    auto_serve: bool = False,
     num_threads: int = 0,
     render_mode: str | None = None,
 ) -> VectorEnv:
@@ -146,8 +155,7 @@ def make_breakout_vector(
         full_action_space: Use ALE's 18 actions instead of Breakout's 4.
         noop_max: Random no-op start bound (0 disables it).
         clip_rewards: Clip rewards to [-1, 1]; ``info["raw_score"]`` stays unclipped.
-        fire_after_life_loss: FIRE at each sub-env's step after a lost life
-            (:class:`FireAfterLifeLossVector`).
+        auto_serve: Serve for the agent in each sub-env (:class:`AutoServeVector`).
         num_threads: C++ worker threads (0: one per core).
         render_mode: Must be ``None``: ``AtariVectorEnv`` cannot render.
 
@@ -159,7 +167,7 @@ def make_breakout_vector(
         MissingDependencyError: If ``ale_py`` is not installed.
     """
     check_common(repeat_action_probability, full_action_space, noop_max, clip_rewards)
-    check_bool("fire_after_life_loss", fire_after_life_loss)
+    check_bool("auto_serve", auto_serve)
     check_int("num_envs", num_envs, 1)
     check_int("max_episode_steps", max_episode_steps, 1)
     check_int("num_threads", num_threads, 0)
@@ -193,4 +201,4 @@ def make_breakout_vector(
         use_fire_reset=True,
     )
     scored: VectorEnv = AtariVectorScores(env, clip_rewards=bool(clip_rewards))
-    return FireAfterLifeLossVector(scored) if fire_after_life_loss else scored
+    return AutoServeVector(scored) if auto_serve else scored
