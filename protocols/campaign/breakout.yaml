@@ -1,6 +1,6 @@
 # Campaign: Breakout on pixels at 2M env steps for every entry, DQN with rl-baselines3-zoo's
-# tuned Atari hyperparameters, 3 seeds, the game served (FIRE pressed for the agent at its
-# first 2 steps of each life: env kwarg auto_serve, docs/environments.md; why: the header of
+# tuned Atari hyperparameters, 3 seeds, the game served (FIRE pressed for the agent while no
+# ball is in play: env kwarg auto_serve, docs/environments.md; why: the header of
 # protocols/campaign/breakout_ram_served.yaml, whose RAM store first ran without it). The RAM
 # variants: protocols/campaign/breakout_ram_served.yaml (served), breakout_ram.yaml (not).
 #
@@ -51,7 +51,8 @@
 # Cost here (CPU h, one core; measured on the lb-breakout runs, CPU seconds between their
 # evaluations): DQN 1 CPU ms per env step before learning_starts and 16.5 after it (4.6 CPU h
 # per 1M learning steps; a micro-benchmark of zoo's update here: 65 ms per gradient step of
-# batch 32, i.e. 16-19 ms per env step), ES 0.73 CPU h per 1M steps. Per run: dqn_zoo 8.7,
+# batch 32, i.e. 16-19 ms per env step), ES 0.73 CPU h per 1M steps (on ALE's native vector env;
+# auto_serve reads the RAM, so ES now steps scalar envs: its cost is not yet measured). Per run: dqn_zoo 8.7,
 # es 1.5, es_dqn 6.8 (0.4 ES + 6.4 DQN); x 3 seeds: dqn_zoo 26, es 4.4, es_dqn 20, about 51 CPU h
 # in all, plus evaluation (wall time only: up to ~1 h per run if every game runs to the cap).
 # zoo's replay buffer (100k transitions, optimize_memory_usage false) holds ~5.6 GB per DQN

@@ -1,5 +1,5 @@
 # Campaign: Breakout on the 128-byte RAM at 5M env steps, the game served for every entry
-# (FIRE pressed for the agent at its first 2 steps of each life), rl-baselines3-zoo's tuned
+# (FIRE pressed for the agent while no ball is in play), rl-baselines3-zoo's tuned
 # Atari DQN values on the paper's 256x256 MLP, 3 seeds. Everything else is
 # protocols/campaign/breakout_ram.yaml, entry for entry and value for value; its header
 # states the sources and the choices.
@@ -14,8 +14,11 @@
 # and presses FIRE at the reset after it. Here episodes stay full 5-life games, for training
 # and evaluation alike, and the env serves (es_bench/BreakoutRAM-v0 with auto_serve: true,
 # docs/environments.md): a policy that never presses FIRE loses its lives in a few hundred
-# steps. DQN's replay buffer stores the action it chose for a forced step (two transitions per
-# life). The thresholds and the cap are unchanged.
+# steps. DQN's replay buffer stores the action it chose for a forced step (about one per
+# life). The thresholds and the cap are unchanged. Two earlier served versions (FIRE at the
+# step after a lost life; then at the first 2 steps of each life) still left games unserved
+# (the reset's FIRE lost to sticky actions; a serve the game took only at the third step) and
+# were stopped, unfinished, on 2026-12-25; their stores were deleted.
 #
 # Stores of about 2 h on one core (executor jobs 1), repeated until every run is finished (an
 # interrupted run resumes from its last checkpoint):

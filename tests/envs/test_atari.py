@@ -19,11 +19,11 @@ pytest.importorskip("ale_py")  # optional engine (the "atari" extra; installed b
 from ale_py.env import AtariEnv
 
 from es_bench.envs.atari import (
+    BALL_Y_RAM,
     BREAKOUT_ID,
     BREAKOUT_RAM_ID,
     FIRE_ACTION,
     MAX_EPISODE_STEPS,
-    SERVE_STEPS,
     AlePreprocessing,
     resize_area,
 )
@@ -220,9 +220,28 @@ def test_vector_clip_rewards_keeps_raw_score():
     venv.close()
 
 
-@pytest.mark.parametrize("fire", [False, True], ids=["agent-serves", "auto-serve"])
+def test_the_served_vector_env_is_the_scalar_served_env_per_sub_env():
+    """auto_serve: gym.make_vec gives scalar envs (ALE's vector env has no RAM), sub-env i seeded s + i."""
+    n, seed, cap = 2, 7, 300
+    venv = gym.make_vec(BREAKOUT_ID, num_envs=n, auto_serve=True, max_episode_steps=cap)
+    assert isinstance(venv, gym.vector.SyncVectorEnv)
+    envs = [gym.make(BREAKOUT_ID, auto_serve=True, max_episode_steps=cap) for _ in range(n)]
+    vobs, _ = venv.reset(seed=seed)
+    for i, env in enumerate(envs):
+        np.testing.assert_array_equal(env.reset(seed=seed + i)[0], vobs[i])
+    for _ in range(90):  # never FIRE: the env serves (a NOOP game lasts about 120 steps)
+        vobs, vrew, _, _, vinfo = venv.step(np.zeros(n, dtype=np.int64))
+        for i, env in enumerate(envs):
+            obs, rew, _, _, info = env.step(0)
+            np.testing.assert_array_equal(obs, vobs[i])
+            expected = (vrew[i], vinfo["forced_fire"][i], vinfo["lives"][i])
+            assert (rew, info["forced_fire"], info["lives"]) == expected
+    assert vinfo["lives"].max() < 5
+    venv.close()
+
+
 @pytest.mark.parametrize("sticky", [0.0, 0.25])
-def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky, fire):
+def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky):
     """Sub-env i of the vector env seeded s equals the scalar env seeded s + i, step for step.
 
     With no-op starts off (noop_max=0) everything agrees bit for bit, sticky actions, episode
@@ -230,8 +249,7 @@ def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky, fire):
     loop stops before capturing the last frame, so that one final observation differs.
     """
     n, cap, steps, seed = 2, 180, 400, 5  # a rollout with both game overs and truncations
-    kwargs = dict(noop_max=0, repeat_action_probability=sticky, max_episode_steps=cap,
-                  auto_serve=fire)
+    kwargs = dict(noop_max=0, repeat_action_probability=sticky, max_episode_steps=cap)
     venv = gym.make_vec(BREAKOUT_ID, num_envs=n, **kwargs)
     envs = [gym.make(BREAKOUT_ID, **kwargs) for _ in range(n)]
     vobs, _ = venv.reset(seed=seed)
@@ -240,7 +258,7 @@ def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky, fire):
         obs, _ = env.reset(seed=seed + i)
         np.testing.assert_array_equal(obs, vobs[i])
     actions = np.random.default_rng(seed).integers(0, 4, (steps, n))
-    game_overs = truncations = forced = 0
+    game_overs = truncations = 0
     for t in range(steps):
         vobs, vrew, vterm, vtrunc, vinfo = venv.step(actions[t])
         for i, env in enumerate(envs):
@@ -256,49 +274,45 @@ def test_vector_and_scalar_agree_on_a_seeded_rollout(sticky, fire):
             assert info["episode_frame_number"] == vinfo["episode_frame_number"][i]
             assert info["lives"] == vinfo["lives"][i]
             assert info["raw_score"] == vinfo["raw_score"][i]
-            assert info.get("forced_fire", False) == vinfo.get("forced_fire", np.zeros(n, bool))[i]
-            forced += bool(info.get("forced_fire", False))
             if trunc:  # ALE's last-frame quirk: only the newest frame may differ
                 np.testing.assert_array_equal(obs[:3], vobs[i][:3])
             else:
                 np.testing.assert_array_equal(obs, vobs[i], err_msg=f"step {t}, env {i}")
     assert game_overs >= 1 and truncations >= 1
-    assert (forced > 0) == fire
     venv.close()
 
 
-def _never_fire(env_id: str, serve: bool, cap: int, seed: int = 0, **kwargs) -> tuple[int, bool, list, list]:
-    """Play NOOP at every step; return (steps, terminated, lives per step, forced_fire per step)."""
-    env = gym.make(env_id, auto_serve=serve, max_episode_steps=cap, **kwargs)
+def _play(env_id: str, serve: bool, cap: int, seed: int, policy) -> tuple[int, bool, list, list, list]:
+    """Play ``policy(t)``; return (steps, terminated, lives, forced_fire, ball-in-play-before) per step."""
+    env = gym.make(env_id, auto_serve=serve, max_episode_steps=cap)
     _, info = env.reset(seed=seed)
     assert info["lives"] == 5 and info.get("forced_fire", False) is False
-    lives, forced, t = [], [], 0
+    ale = env.unwrapped.ale
+    lives, forced, no_ball = [], [], []
+    t = 0
     terminated = truncated = False
     while not (terminated or truncated):
-        _, _, terminated, truncated, info = env.step(0)
+        no_ball.append(int(ale.getRAM()[BALL_Y_RAM]) == 0)
+        _, _, terminated, truncated, info = env.step(policy(t))
         lives.append(info["lives"])
         forced.append(info.get("forced_fire", False))
         t += 1
-    return t, terminated, lives, forced
+    return t, terminated, lives, forced, no_ball
+
+
+NEVER_FIRE = {"noop": lambda t: 0, "left": lambda t: 3, "jitter": lambda t: 2 + t % 2}
 
 
 @pytest.mark.parametrize("env_id", IDS)
-def test_auto_serve_serves_for_a_policy_that_never_fires(env_id):
-    """Without it a NOOP policy waits for the cap; with it every game ends, FIRE forced as a life starts."""
-    stalled = 0
-    for seed in range(12):
-        steps, over, lives, forced = _never_fire(env_id, False, cap=600, seed=seed)
-        assert not any(forced)
-        stalled += not over
-        # served: FIRE at the first SERVE_STEPS steps and at the SERVE_STEPS after each of the 4
-        # lives lost before the last one; the game ends in a few hundred steps
-        steps, over, lives, forced = _never_fire(env_id, True, cap=2000, seed=seed)
-        assert over and steps < 400 and lives[-1] == 0, (seed, steps)
-        before = [5, *lives]  # lives before each step
-        starts = [0] + [t + 1 for t in range(len(lives) - 1) if lives[t] < before[t]]
-        expected = [t + k for t in starts for k in range(SERVE_STEPS)]
-        assert [t for t, f in enumerate(forced) if f] == expected and len(starts) == 5
-    assert stalled == 12  # the reset's FIRE frame alone serves, at best, the first life
+@pytest.mark.parametrize("policy", NEVER_FIRE.values(), ids=NEVER_FIRE.keys())
+def test_auto_serve_serves_for_a_policy_that_never_fires(env_id, policy):
+    """Without it such a policy waits for the cap; with it each game ends, FIRE forced while no ball is up."""
+    for seed in range(6):
+        steps, over, *_ = _play(env_id, False, 600, seed, policy)
+        assert not over  # the game waits for FIRE, at the start or after the first lost life
+        steps, over, lives, forced, no_ball = _play(env_id, True, 2000, seed, policy)
+        assert over and steps < 600 and lives[-1] == 0, (seed, steps)
+        assert forced == no_ball[: len(forced)] and 4 <= sum(forced) <= 8  # about one FIRE a life
 
 
 def test_the_resets_fire_frame_is_lost_to_sticky_actions_a_quarter_of_the_time():
@@ -327,3 +341,4 @@ def test_auto_serve_is_checked():
         gym.make(BREAKOUT_RAM_ID, auto_serve="yes")
     with pytest.raises(ConfigError, match=r"invalid auto_serve: got 1.*True or False"):
         gym.make_vec(BREAKOUT_ID, num_envs=2, auto_serve=1)
+

@@ -15,9 +15,9 @@ Wrapper stack of ``gym.make("es_bench/Breakout-v0")``, from the emulator outward
    waits a random number of no-op frames. Adds ``info["raw_reward"]`` and ``info["raw_score"]``,
    and sets ``metadata["render_fps"]`` to 15 (one rendered frame per agent step of 4 frames of
    the 60 Hz Atari; ALE's own 30 would play videos at double speed).
-   Only with ``auto_serve=True``: :class:`AutoServe`, which presses FIRE for the agent at its
-   first 2 steps after the reset and after each lost life (otherwise the game waits for the
-   agent to serve, and a policy that never does plays on to the step cap).
+   Only with ``auto_serve=True``: :class:`AutoServe`, which presses FIRE for the agent while
+   no ball is in play (otherwise the game waits for the agent to serve, and a policy that
+   never does plays on to the step cap).
 3. ``gymnasium.wrappers.FrameStackObservation(stack_size=4, padding_type="zero")``: observation
    ``Box(0, 255, (4, 84, 84), uint8)``, channel-first, oldest frame first, zero frames before
    the first one, exactly as ALE's ``AtariVectorEnv`` returns it.
@@ -36,8 +36,9 @@ the same seed its observations, rewards and frame counts equal the scalar env's 
 with no-op starts the number of no-op frames is drawn by different generators (NumPy here,
 C++ ``std::mt19937`` in ALE), so the start states have the same distribution but differ per
 seed; and on a truncation step ALE stops before capturing the step's last frame, so the newest
-stacked frame of that one final observation differs. ``auto_serve=True`` adds
-:class:`AutoServeVector`, the same rule per sub-env. ``BreakoutRAM-v0`` has no native
+stacked frame of that one final observation differs. With ``auto_serve=True`` it is a
+Gymnasium ``SyncVectorEnv`` of scalar envs instead (serving reads the RAM, which ALE's vector
+env does not give). ``BreakoutRAM-v0`` has no native
 vector entry point: ``gym.make_vec`` steps scalar envs.
 
 ``ale_py`` is imported only when an env is built; without it the factories raise
@@ -61,6 +62,7 @@ from es_bench.envs.atari.scalar import (
     make_breakout_ram,
 )
 from es_bench.envs.atari.settings import (
+    BALL_Y_RAM,
     BREAKOUT_ID,
     BREAKOUT_RAM_ID,
     FIRE_ACTION,
@@ -73,12 +75,12 @@ from es_bench.envs.atari.settings import (
     RAM_SIZE,
     REPEAT_ACTION_PROBABILITY,
     SCREEN_SIZE,
-    SERVE_STEPS,
     STACK_SIZE,
 )
-from es_bench.envs.atari.vector import AtariVectorScores, AutoServeVector, make_breakout_vector
+from es_bench.envs.atari.vector import AtariVectorScores, make_breakout_vector
 
 __all__ = [
+    "BALL_Y_RAM",
     "BREAKOUT_ID",
     "BREAKOUT_RAM_ID",
     "FIRE_ACTION",
@@ -91,12 +93,10 @@ __all__ = [
     "RAM_SIZE",
     "REPEAT_ACTION_PROBABILITY",
     "SCREEN_SIZE",
-    "SERVE_STEPS",
     "STACK_SIZE",
     "AlePreprocessing",
     "AtariVectorScores",
     "AutoServe",
-    "AutoServeVector",
     "ScaledRAM",
     "make_breakout",
     "make_breakout_ram",

@@ -15,6 +15,7 @@ from gymnasium import spaces
 
 from es_bench.envs.atari.resize import resize_area
 from es_bench.envs.atari.settings import (
+    BALL_Y_RAM,
     BREAKOUT_ID,
     BREAKOUT_RAM_ID,
     FIRE_ACTION,
@@ -23,7 +24,6 @@ from es_bench.envs.atari.settings import (
     NOOP_MAX,
     REPEAT_ACTION_PROBABILITY,
     SCREEN_SIZE,
-    SERVE_STEPS,
     STACK_SIZE,
     check_bool,
     check_common,
@@ -179,51 +179,48 @@ class AlePreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 
 class AutoServe(gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """Press FIRE for the agent at its first :data:`SERVE_STEPS` steps of each life (serves the ball).
+    """Press FIRE for the agent while no ball is in play (serves each ball; Breakout only).
 
     Breakout waits for FIRE to serve the ball, at the start of the game and after each lost
     life. The reset's single FIRE frame (:class:`AlePreprocessing`, as ALE's vector env) is lost
-    to sticky actions with probability 0.25 (the emulator repeats the previous NOOP), and after
-    a lost life nothing serves: a policy that never presses FIRE then plays on without a ball
-    until the step cap (a deterministic ES candidate can do that for 10,000 steps).
-    rl-baselines3-zoo's Atari DQN never meets that state: SB3's ``AtariWrapper`` ends its
-    training episodes at each lost life (``EpisodicLifeEnv``) and steps FIRE at the reset that
-    follows (``FireResetEnv``). This wrapper keeps full 5-life episodes and serves for the agent
-    instead: the first :data:`SERVE_STEPS` (2) agent steps after a reset and after each lost life
-    (the game going on) execute FIRE, whatever the action (8 frames: sticky actions keep all of
-    them from FIRE with probability 0.25**8, about 1.5e-5), and ``info["forced_fire"]`` says so.
-    FIRE does nothing once the ball is in play, and the ball needs far more than 8 frames to
-    reach the paddle. An algorithm that records its own chosen action (DQN's replay buffer)
-    records that one for a forced step.
+    to sticky actions with probability 0.25 (the emulator repeats the previous NOOP), after a
+    lost life nothing serves, and the game does not always take FIRE at once (FIRE at the 2
+    steps after a lost life missed 1 serve in 128 in a campaign ES policy's games). A policy
+    that never presses FIRE then plays on without a ball until the step cap, which deterministic
+    ES candidates do. rl-baselines3-zoo's Atari DQN never meets that state: SB3's
+    ``AtariWrapper`` ends its training episodes at each lost life (``EpisodicLifeEnv``) and
+    steps FIRE at the reset that follows (``FireResetEnv``). This wrapper keeps full 5-life
+    episodes and serves for the agent instead: a step taken while no ball is in play (Breakout's
+    RAM byte :data:`BALL_Y_RAM`, the ball's height, is 0) executes FIRE, whatever the action,
+    and ``info["forced_fire"]`` says so; every other step is the agent's. An algorithm that
+    records its own chosen action (DQN's replay buffer) records that one for a forced step
+    (usually one per life).
 
     Args:
-        env: An env whose ``info`` has ALE's ``lives`` (:class:`AlePreprocessing`).
+        env: :class:`AlePreprocessing` on Breakout (or a wrapper of it).
     """
 
     def __init__(self, env: gym.Env):
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.Wrapper.__init__(self, env)
-        self._lives = 0
-        self._fire_left = 0
+        self._serve = False
+
+    def _no_ball(self) -> bool:
+        return int(self.env.unwrapped.ale.getRAM()[BALL_Y_RAM]) == 0
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset the env; its next :data:`SERVE_STEPS` steps press FIRE."""
+        """Reset the env; its next step presses FIRE if the reset's FIRE did not serve."""
         obs, info = self.env.reset(seed=seed, options=options)
-        self._lives, self._fire_left = int(info["lives"]), SERVE_STEPS
+        self._serve = self._no_ball()
         return obs, dict(info, forced_fire=False)
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step with ``action``, or with FIRE in the first steps of a life."""
-        forced = self._fire_left > 0
-        if forced:
-            self._fire_left -= 1
+        """Step with ``action``, or with FIRE while no ball is in play."""
+        forced = self._serve
         obs, reward, terminated, truncated, info = self.env.step(FIRE_ACTION if forced else action)
-        lives = int(info["lives"])
-        if lives < self._lives and not (terminated or truncated):
-            self._fire_left = SERVE_STEPS
-        self._lives = lives
+        self._serve = not (terminated or truncated) and self._no_ball()
         return obs, reward, terminated, truncated, dict(info, forced_fire=forced)
 
 
@@ -301,8 +298,8 @@ def make_breakout(
         noop_max: Random no-op start bound (0 disables it: then reset is deterministic).
         clip_rewards: Clip each step's reward to [-1, 1] (for algorithms that train on clipped
             rewards, like DQN); ``info["raw_score"]`` stays the unclipped game score.
-        auto_serve: Serve for the agent: FIRE at its first 2 steps after the reset and after
-            each lost life (:class:`AutoServe`; default off: the agent must serve).
+        auto_serve: Serve for the agent: FIRE at each step taken while no ball is in play
+            (:class:`AutoServe`; default off: the agent must serve). Scalar envs only.
 
     Returns:
         The wrapped env (``gym.make`` adds the 27,000-step ``TimeLimit``).

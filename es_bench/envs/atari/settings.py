@@ -26,8 +26,8 @@ REPEAT_ACTION_PROBABILITY = 0.25  # ALE v5 / Machado et al. (2018) sticky action
 RAM_SIZE = 128
 #: FIRE's index in Breakout's minimal action set (NOOP, FIRE, RIGHT, LEFT) and in ALE's full 18.
 FIRE_ACTION = 1
-#: Agent steps of FIRE that ``auto_serve`` presses after a reset and after each lost life.
-SERVE_STEPS = 2
+#: Breakout's RAM byte of the ball's height: 0 while no ball is in play (``auto_serve`` serves then).
+BALL_Y_RAM = 101
 
 HUMAN_SCORE = 30.5
 GAME_MAX_SCORE = 864.0  # two walls of 432 points; the game ends after the second

@@ -9,18 +9,18 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium.vector import VectorEnv, VectorWrapper
+from gymnasium.vector import SyncVectorEnv, VectorEnv, VectorWrapper
+from gymnasium.wrappers import TimeLimit
 
+from es_bench.envs.atari.scalar import make_breakout
 from es_bench.envs.atari.settings import (
     BREAKOUT_ID,
-    FIRE_ACTION,
     FRAME_SKIP,
     GAME,
     MAX_EPISODE_STEPS,
     NOOP_MAX,
     REPEAT_ACTION_PROBABILITY,
     SCREEN_SIZE,
-    SERVE_STEPS,
     STACK_SIZE,
     check_bool,
     check_common,
@@ -77,54 +77,6 @@ class AtariVectorScores(VectorWrapper):
         return obs, out, terminated, truncated, dict(info, raw_reward=raw, raw_score=self._score.copy())
 
 
-class AutoServeVector(VectorWrapper):
-    """Serve for the agent in each sub-env: the vector :class:`.scalar.AutoServe`.
-
-    Sub-env ``i``'s action is replaced by FIRE at its first :data:`SERVE_STEPS` steps after a
-    reset, after an autoreset (the autoreset step itself, whose action ALE ignores, not
-    counted) and after each lost life while its game goes on; ``info["forced_fire"]`` marks
-    those sub-envs.
-
-    Args:
-        env: A vector env whose ``info`` has ``lives`` per sub-env (:class:`AtariVectorScores`),
-            with ``NEXT_STEP`` autoreset.
-    """
-
-    def __init__(self, env: VectorEnv):
-        super().__init__(env)
-        n = env.num_envs
-        self._lives = np.zeros(n, dtype=np.int64)
-        self._fire_left = np.zeros(n, dtype=np.int64)
-        self._ended = np.zeros(n, dtype=bool)  # the next step is the sub-env's autoreset
-
-    def reset(
-        self, *, seed: int | list[int] | np.ndarray | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset (all or ``options["reset_mask"]``) sub-envs; their next steps press FIRE."""
-        obs, info = self.env.reset(seed=seed, options=options)
-        mask = (options or {}).get("reset_mask")
-        which = slice(None) if mask is None else mask
-        self._lives[which] = np.asarray(info["lives"])[which]
-        self._fire_left[which] = SERVE_STEPS
-        self._ended[which] = False
-        return obs, dict(info, forced_fire=np.zeros(self.num_envs, dtype=bool))
-
-    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step with ``actions``, FIRE for the sub-envs in the first steps of a life."""
-        autoreset = self._ended
-        forced = (self._fire_left > 0) & ~autoreset
-        actions = np.array(actions, dtype=np.int64)  # a copy: the caller's array is left alone
-        actions[forced] = FIRE_ACTION
-        self._fire_left[forced] -= 1
-        obs, reward, terminated, truncated, info = self.env.step(actions)
-        lives = np.asarray(info["lives"], dtype=np.int64)
-        self._ended = np.logical_or(terminated, truncated)
-        lost = (lives < self._lives) & ~self._ended & ~autoreset
-        self._fire_left[autoreset | lost] = SERVE_STEPS
-        self._lives = lives
-        return obs, reward, terminated, truncated, dict(info, forced_fire=forced)
-
-
 def make_breakout_vector(
     num_envs: int = 1,
     *,
@@ -155,7 +107,10 @@ def make_breakout_vector(
         full_action_space: Use ALE's 18 actions instead of Breakout's 4.
         noop_max: Random no-op start bound (0 disables it).
         clip_rewards: Clip rewards to [-1, 1]; ``info["raw_score"]`` stays unclipped.
-        auto_serve: Serve for the agent in each sub-env (:class:`AutoServeVector`).
+        auto_serve: Serve for the agent (:class:`~es_bench.envs.atari.scalar.AutoServe`). It
+            reads the RAM, which ALE's vector env does not give, so the vector env is then a
+            Gymnasium ``SyncVectorEnv`` of scalar envs (``TimeLimit(max_episode_steps)``
+            each, sub-env ``i`` seeded ``s + i`` as before), slower per step.
         num_threads: C++ worker threads (0: one per core).
         render_mode: Must be ``None``: ``AtariVectorEnv`` cannot render.
 
@@ -179,6 +134,16 @@ def make_breakout_vector(
             "vectorization_mode='sync', render_mode=...) or a scalar env",
         )
     import_ale_py(BREAKOUT_ID)
+    if auto_serve:  # serving reads the RAM, which AtariVectorEnv does not give: scalar envs
+        settings = dict(
+            repeat_action_probability=repeat_action_probability,
+            full_action_space=full_action_space,
+            noop_max=noop_max,
+            clip_rewards=clip_rewards,
+            auto_serve=True,
+        )
+        steps = int(max_episode_steps)
+        return SyncVectorEnv([lambda: TimeLimit(make_breakout(**settings), steps)] * int(num_envs))
     from ale_py.vector_env import AtariVectorEnv  # optional dependency, imported when built
 
     env = AtariVectorEnv(
@@ -200,5 +165,4 @@ def make_breakout_vector(
         reward_clipping=False,
         use_fire_reset=True,
     )
-    scored: VectorEnv = AtariVectorScores(env, clip_rewards=bool(clip_rewards))
-    return AutoServeVector(scored) if auto_serve else scored
+    return AtariVectorScores(env, clip_rewards=bool(clip_rewards))
