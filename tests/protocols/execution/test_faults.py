@@ -124,29 +124,31 @@ algorithms:
 """
 
 
+def _slow_es_run(tmp_path, monkeypatch, backend: str, pulse_seconds: float) -> tuple[int, object]:
+    """Run SLOW_ES under a 1 s stall timeout (one attempt); return the exit code and the run."""
+    monkeypatch.setenv("ES_BENCH_STALL_TIMEOUT_SECONDS", "1")
+    monkeypatch.setenv("ES_BENCH_RUN_ATTEMPTS", "1")
+    monkeypatch.setattr(rollouts_module, "PULSE_SECONDS", pulse_seconds)
+    text = SLOW_ES.format(env_id=faulty_envs.SLOW_ENV_ID, backend=backend)
+    out = tmp_path / "run"
+    code = main(["run", str(write(tmp_path, text)), "--out", str(out), "--no-report"])
+    (run,) = _runs(out).values()
+    return code, run
+
+
 @pytest.mark.parametrize("backend", ["serial", "processes"])
 def test_an_es_generation_longer_than_the_stall_timeout_is_not_a_hang(tmp_path, monkeypatch, backend):
     """A generation of 400 slow steps (about 4 s), stall timeout 1 s: its rollouts beat the heartbeat."""
-    monkeypatch.setenv("ES_BENCH_STALL_TIMEOUT_SECONDS", "1")
-    monkeypatch.setenv("ES_BENCH_RUN_ATTEMPTS", "1")
-    monkeypatch.setattr(rollouts_module, "PULSE_SECONDS", 0.2)
-    text = SLOW_ES.format(env_id=faulty_envs.SLOW_ENV_ID, backend=backend)
-    out = tmp_path / "run"
-    assert main(["run", str(write(tmp_path, text)), "--out", str(out), "--no-report"]) == 0
-    (run,) = _runs(out).values()
+    code, run = _slow_es_run(tmp_path, monkeypatch, backend, pulse_seconds=0.2)
+    assert code == 0
     assert (run.status, run.attempts, run.error) == ("finished", 1, None)
     assert run.finished_at - run.started_at > 4.0  # the generation did outlast the timeout
 
 
 def test_an_es_generation_that_does_not_pulse_is_taken_for_a_hang(tmp_path, monkeypatch):
     """The same run when the rollouts report no progress (pulses an hour apart): killed after 1 s."""
-    monkeypatch.setenv("ES_BENCH_STALL_TIMEOUT_SECONDS", "1")
-    monkeypatch.setenv("ES_BENCH_RUN_ATTEMPTS", "1")
-    monkeypatch.setattr(rollouts_module, "PULSE_SECONDS", 3600.0)
-    text = SLOW_ES.format(env_id=faulty_envs.SLOW_ENV_ID, backend="serial")
-    out = tmp_path / "run"
-    assert main(["run", str(write(tmp_path, text)), "--out", str(out), "--no-report"]) == 1
-    (run,) = _runs(out).values()
+    code, run = _slow_es_run(tmp_path, monkeypatch, "serial", pulse_seconds=3600.0)
+    assert code == 1
     assert run.status == "failed"
     assert _first_line(run.error).startswith("RunTimeout: no progress for 1.")
 
