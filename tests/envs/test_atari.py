@@ -25,8 +25,10 @@ from es_bench.envs.atari import (
     FIRE_ACTION,
     MAX_EPISODE_STEPS,
     AlePreprocessing,
+    SeededLoads,
     resize_area,
 )
+from es_bench.envs.atari import scalar as atari_scalar
 
 IDS = [BREAKOUT_ID, BREAKOUT_RAM_ID]
 # gymnasium.utils.env_checker.check_env's note on a wrapped env (after its colour code)
@@ -342,3 +344,80 @@ def test_auto_serve_is_checked():
     with pytest.raises(ConfigError, match=r"invalid auto_serve: got 1.*True or False"):
         gym.make_vec(BREAKOUT_ID, num_envs=2, auto_serve=1)
 
+
+
+def _used_env(env_id: str, sticky: float, warm_up: int | None = None) -> gym.Env:
+    """A Breakout env; ``warm_up`` first plays part of a game of that seed (a used emulator)."""
+    env = gym.make(env_id, repeat_action_probability=sticky, max_episode_steps=3000)
+    if warm_up is not None:
+        env.reset(seed=warm_up)
+        for _ in range(50 + warm_up % 97):
+            env.step(2)
+    return env
+
+
+def _episode(env: gym.Env, seed: int) -> tuple[np.ndarray, list]:
+    """A whole random-action episode after ``reset(seed=seed)``: observations, rewards, frame counts."""
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(seed + 100)
+    observations, steps = [obs], [(info["frame_number"], info["episode_frame_number"], info["seeds"])]
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(int(rng.integers(4)))
+        observations.append(obs)
+        steps.append((reward, info["lives"], info["frame_number"], info["episode_frame_number"]))
+    assert terminated
+    return np.array(observations), steps
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("sticky", [0.0, 0.25])
+def test_a_kept_seeded_load_plays_as_a_fresh_rom_load(env_id, sticky, monkeypatch):
+    """A seeded reset that restores a kept load plays the same episode, frame for frame, as one that loads."""
+    seeds = [0, 1, 7]
+    monkeypatch.setattr(atari_scalar, "SEEDED_LOADS", SeededLoads(max_states=0))
+    fresh = [_episode(_used_env(env_id, sticky), s) for s in seeds]
+    kept = SeededLoads()
+    monkeypatch.setattr(atari_scalar, "SEEDED_LOADS", kept)
+    for seed, (observations, steps) in zip(seeds, fresh, strict=True):
+        _episode(_used_env(env_id, sticky, warm_up=seed + 3), seed)  # loads the ROM, keeps the state
+        env = _used_env(env_id, sticky, warm_up=seed + 11)
+        loads = kept.loads
+        again, again_steps = _episode(env, seed)
+        assert kept.loads == loads  # restored, not loaded
+        assert again_steps == steps
+        np.testing.assert_array_equal(again, observations)
+
+
+def test_a_load_kept_without_ales_generator_would_not_do(monkeypatch):
+    """Why the kept state includes ALE's generator: without it sticky actions differ after a restore."""
+    differ = 0
+    for seed in range(4):
+        observations, _ = _episode(_used_env(BREAKOUT_RAM_ID, 0.25), seed)
+        base = _used_env(BREAKOUT_RAM_ID, 0.25).unwrapped
+        base.ale.setInt("random_seed", seed)
+        base.load_game()
+        state = base.ale.cloneState(include_rng=False)
+        monkeypatch.setattr(SeededLoads, "load", lambda self, env, ale_seed, s=state: env.ale.restoreState(s))
+        again, _ = _episode(_used_env(BREAKOUT_RAM_ID, 0.25, warm_up=seed + 50), seed)
+        monkeypatch.undo()
+        differ += again.shape != observations.shape or not np.array_equal(again, observations)
+    assert differ >= 3
+
+
+def test_seeded_loads_keep_the_most_recently_used_states():
+    loads = SeededLoads(max_states=2)
+    env = AtariEnv("breakout", obs_type="ram", frameskip=1)
+    for seed in [1, 2, 1, 3, 1, 2]:  # 3 pushes out 2 (1 was used after it); 2 loads again
+        env.ale.setInt("random_seed", seed)
+        loads.load(env, seed)
+    assert loads.loads == 4
+    loads.clear()
+    loads.load(env, 1)
+    assert loads.loads == 5
+    off = SeededLoads(max_states=0)
+    for _ in range(3):
+        off.load(env, 1)
+    assert off.loads == 3
+    with pytest.raises(ConfigError, match=r"invalid max_states: got -1"):
+        SeededLoads(max_states=-1)

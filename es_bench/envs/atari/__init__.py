@@ -58,6 +58,7 @@ from es_bench.envs.atari.scalar import (
     AlePreprocessing,
     AutoServe,
     ScaledRAM,
+    SeededLoads,
     make_breakout,
     make_breakout_ram,
 )
@@ -98,6 +99,7 @@ __all__ = [
     "AtariVectorScores",
     "AutoServe",
     "ScaledRAM",
+    "SeededLoads",
     "make_breakout",
     "make_breakout_ram",
     "make_breakout_vector",

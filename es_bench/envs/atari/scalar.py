@@ -7,6 +7,8 @@
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -44,9 +46,10 @@ class AlePreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
       (removes Atari flicker) resized to ``screen_size`` x ``screen_size`` by
       :func:`resize_area`, or, for a RAM env, the RAM after the last frame.
     - reset: when a seed is given, the ALE itself is seeded with it (``seed mod 2**31``, as
-      sub-env 0 of ``AtariVectorEnv`` seeded with ``seed``), so sticky actions repeat exactly;
-      then FIRE is pressed for one frame (launches the ball) and ``k - 1`` NOOP frames follow,
-      ``k`` uniform in ``{0, ..., noop_max - 1}`` from the env's ``np_random``.
+      sub-env 0 of ``AtariVectorEnv`` seeded with ``seed``), so sticky actions repeat exactly
+      (the ROM load that seeding takes is done once per game, settings and seed in a process:
+      :class:`SeededLoads`); then FIRE is pressed for one frame (launches the ball) and
+      ``k - 1`` NOOP frames follow, ``k`` uniform in ``{0, ..., noop_max - 1}`` from the env's ``np_random``.
     - info: ``raw_reward`` (this step's unclipped game reward) and ``raw_score`` (the unclipped
       game score of the episode so far), plus ALE's ``lives``, ``episode_frame_number`` and
       ``frame_number``.
@@ -129,7 +132,7 @@ class AlePreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
             np_seed, _ = base.seed_game(seed)
             seeds = (np_seed, int(seed) % 2**31)
             ale.setInt("random_seed", seeds[1])
-            base.load_game()
+            SEEDED_LOADS.load(base, seeds[1])
         _, info = self.env.reset(options=options)
         k = int(base.np_random.integers(self.noop_max)) if self.noop_max else 0
         if self._fire:
@@ -176,6 +179,73 @@ class AlePreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
         # In place, like ALE: after an early game over the stale pooled frame is reused.
         np.maximum(self._frames[0], self._frames[1], out=self._frames[0])
         return resize_area(self._frames[0], self._size)
+
+
+class SeededLoads:
+    """The emulator right after a seeded ROM load, kept per game, settings and seed.
+
+    ALE draws sticky actions from a generator seeded only when the ROM is loaded, so a seeded
+    reset reloads the ROM (``AtariEnv.load_game``): about 83 ms for Breakout, against 5 ms for
+    the rest of the reset and 0.3 ms for a step. ES resets every lane with a seed each
+    generation (population x episodes resets, with only ``episodes`` distinct seeds: common
+    random numbers). The first load of a seed is kept as ``ale.cloneState(include_rng=True)``
+    (the emulator and that generator, about 0.04 ms), and later loads of the same seed, in any
+    env of the process with the same game, mode, difficulty, sticky-action probability and
+    frame cap, restore it (about 0.05 ms). The restored emulator then plays every later frame
+    as a fresh load does (``tests/envs/test_atari.py`` checks whole episodes under sticky
+    actions, observation, reward and frame counter alike).
+
+    Args:
+        max_states: How many loaded states are kept (least recently used first out; 0 turns
+            the cache off, and every seeded reset loads the ROM).
+    """
+
+    def __init__(self, max_states: int = 64):
+        check_int("max_states", max_states, 0)
+        self.max_states = max_states
+        self.loads = 0
+        self._states: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def load(self, env: Any, ale_seed: int) -> None:
+        """Put ``env`` in the state a ROM load leaves.
+
+        Args:
+            env: An ``ale_py`` ``AtariEnv`` whose ALE is seeded with ``ale_seed``.
+            ale_seed: That seed (part of the key).
+        """
+        ale = env.ale
+        key = (
+            env._game,
+            env._game_mode,
+            env._game_difficulty,
+            ale.getFloat("repeat_action_probability"),
+            ale.getInt("max_num_frames_per_episode"),
+            ale_seed,
+        )
+        with self._lock:
+            state = self._states.get(key)
+            if state is not None:
+                self._states.move_to_end(key)
+        if state is not None:
+            ale.restoreState(state)
+            return
+        env.load_game()
+        with self._lock:
+            self.loads += 1
+            if self.max_states:
+                self._states[key] = ale.cloneState(include_rng=True)
+                while len(self._states) > self.max_states:
+                    self._states.popitem(last=False)
+
+    def clear(self) -> None:
+        """Forget every kept state (the next seeded reset of each seed loads the ROM)."""
+        with self._lock:
+            self._states.clear()
+
+
+#: The process's kept post-load states, shared by every :class:`AlePreprocessing`.
+SEEDED_LOADS = SeededLoads()
 
 
 class AutoServe(gym.Wrapper, gym.utils.RecordConstructorArgs):
