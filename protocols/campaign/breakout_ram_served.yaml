@@ -26,9 +26,11 @@
 #   es-bench run protocols/campaign/breakout_ram_served.yaml --out campaign/stores/breakout-ram-served --only dqn_zoo
 #   es-bench run protocols/campaign/breakout_ram_served.yaml --out campaign/stores/breakout-ram-served --only es_dqn
 #
-# Cost here (CPU h, one core), from breakout_ram.yaml's measurements: DQN 0.4 CPU ms per env
-# step before learning_starts and 1.4 after it, ES about 0.10-0.11 per 1M steps. Per run:
-# dqn_zoo 1.9, es 0.55, es_dqn 1.55; about 12 CPU h for the store, plus evaluation.
+# Cost here (CPU h, one core), measured in this store on the AMD EPYC: ES 0.45-0.47 CPU ms per
+# env step (2,236-2,386 CPU s per 5M-step run, at commit d5b07bb, whose seeded resets restore a
+# kept ROM load: 2.2x faster than loading the ROM at each of a generation's 250 resets), DQN
+# about 1.3-1.45 CPU ms per env step once it learns. Per run: dqn_zoo about 1.9, es 0.65,
+# es_dqn about 1.6; about 12 CPU h for the store, plus evaluation.
 name: campaign-breakout-ram-served
 description: Breakout (RAM, the env serves each ball), ES vs rl-zoo DQN (MLP 256x256) vs ES->DQN at 5M env steps, 3 seeds.
 env: {id: es_bench/BreakoutRAM-v0, kwargs: {auto_serve: true}}   # source: ours (header)
