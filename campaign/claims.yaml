@@ -120,7 +120,7 @@ claims:
     a: es_dqn
     b: dqn_zoo
     expect: no_effect
-    note: "protocols/campaign/breakout_ram_served.yaml: 1.25M ES steps (charged) then rl-zoo's Atari DQN on an MLP, to 5M env steps in all, exact transfer, 3 seeds, the env serving each ball (auto_serve); about 12 CPU h for the store. The affordable place to test the pretraining claim on Breakout. Moved 2026-12-25 from campaign/stores/breakout-ram (the game not served), where es_dqn's ES phase would have been a single generation of about 1.9M env steps; no DQN run of either store had finished."
+    note: "protocols/campaign/breakout_ram_served.yaml: 1.25M ES steps (charged) then rl-zoo's Atari DQN on an MLP, to 5M env steps in all, exact transfer, 3 seeds, the env serving each ball (auto_serve); 13.3 CPU h of training for the store, measured. The affordable place to test the pretraining claim on Breakout. Moved 2026-12-25 from campaign/stores/breakout-ram (the game not served), where es_dqn's ES phase would have been a single generation of about 1.9M env steps; no DQN run of either store had finished."
   - id: halfcheetah-ppo-sooner
     paper: PPO reaches the threshold about 20x faster than ES on HalfCheetah
     test: sooner
