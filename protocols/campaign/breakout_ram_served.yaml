@@ -30,8 +30,8 @@
 # env step (2,236-2,386 CPU s per 5M-step run, at commit d5b07bb, whose seeded resets restore a
 # kept ROM load: 2.2x faster than loading the ROM at each of a generation's 250 resets), DQN
 # about 1.3-1.45 CPU ms per env step once it learns (1.8 with two DQNs at once). Per run, whole
-# runs measured: dqn_zoo 2.1-2.2 (7,493-8,072 CPU s), es 0.62-0.66, es_dqn 1.7 (6,110 CPU s);
-# about 14 CPU h for the store, plus evaluation.
+# runs measured: dqn_zoo 2.1-2.2 (7,493-8,072 CPU s), es 0.62-0.66, es_dqn 1.5-1.7
+# (5,441-6,110 CPU s); 13.3 CPU h of training for the whole store, plus evaluation.
 name: campaign-breakout-ram-served
 description: Breakout (RAM, the env serves each ball), ES vs rl-zoo DQN (MLP 256x256) vs ES->DQN at 5M env steps, 3 seeds.
 env: {id: es_bench/BreakoutRAM-v0, kwargs: {auto_serve: true}}   # source: ours (header)
