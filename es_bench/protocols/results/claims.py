@@ -251,7 +251,20 @@ def _steps(value: float) -> str:
 
 
 def _p(estimate: stats.Estimate) -> str:
-    return f"{estimate.value:.2f} [{estimate.low:.2f}, {estimate.high:.2f}]"
+    return f"{estimate.value:.2f} [{_bound(estimate.low)}, {_bound(estimate.high)}]"
+
+
+def _bound(value: float) -> str:
+    """An interval bound to 2 decimals, with more where 2 would show 0.50 for a bound that is not.
+
+    The verdict compares the bounds with 0.5 strictly, so a bound of 0.4990 printed as ``0.50``
+    would read as touching 0.5 beside a verdict that says it does not.
+    """
+    for digits in range(2, 7):
+        text = f"{value:.{digits}f}"
+        if value == 0.5 or text.rstrip("0") != "0.5":
+            return text
+    return text
 
 
 def _direction(estimate: stats.Estimate) -> str:

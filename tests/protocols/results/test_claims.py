@@ -263,3 +263,20 @@ def test_a_configuration_with_runs_still_to_run_is_not_graded(tmp_path: Path) ->
     (v,) = grade_claims(spec, tmp_path)
     assert v.verdict == "not yet run"
     assert "dqn: 4 of 5 runs finished" in v.measured  # the failed seed-4 run is not waiting
+
+
+@pytest.mark.parametrize(
+    ("low", "high", "shown"),
+    [
+        (0.0, 0.4990, "0.00 [0.00, 0.499]"),  # row 13's bound: below 0.5, so it must not read 0.50
+        (0.5004, 0.90, "0.00 [0.5004, 0.90]"),
+        (0.5, 0.79, "0.00 [0.50, 0.79]"),  # a bound that is 0.5 keeps two digits
+        (0.21, 0.505, "0.00 [0.21, 0.51]"),  # one that only rounds near 0.5 too
+    ],
+)
+def test_a_bound_that_rounds_to_one_half_gets_the_digits_that_show_its_side(
+    low: float, high: float, shown: str
+) -> None:
+    from es_bench.protocols.results.claims import _p
+
+    assert _p(stats.Estimate(0.0, low, high)) == shown
